@@ -1,0 +1,34 @@
+"""Models: the tabular model type, the chain MDP, the Hallway POMDP, ``.pomdp`` files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from saem_repro.models.chain import chain
+from saem_repro.models.tabular import ModelError, TabularModel
+
+__all__ = ["TabularModel", "ModelError", "chain", "hallway", "load_env", "ENV_NAMES"]
+
+#: Built-in environments selectable by name (``--env``); anything else is a file path.
+ENV_NAMES = ("chain", "hallway")
+
+
+def hallway() -> TabularModel:
+    """The Hallway POMDP generated from its map (see :mod:`saem_repro.models.hallway`)."""
+    from saem_repro.models.hallway import hallway as _hallway
+
+    return _hallway()
+
+
+def load_env(env: str | Path) -> TabularModel:
+    """A built-in environment by name, or a model read from a Cassandra ``.pomdp`` file."""
+    if str(env) == "chain":
+        return chain()
+    if str(env) == "hallway":
+        return hallway()
+    path = Path(env)
+    if path.suffix != ".pomdp":
+        raise ValueError(f"unknown env {str(env)!r}: expected one of {', '.join(ENV_NAMES)} or a .pomdp file")
+    from saem_repro.models.pomdp_format import read_pomdp
+
+    return read_pomdp(path)
