@@ -1,0 +1,156 @@
+"""Command line: ``saem-repro`` / ``python -m saem_repro``.
+
+Sub-commands:
+
+* ``run`` -- one SAEM run, written as a tidy table (parquet or csv by suffix).
+* ``hallway-model`` -- write the generated Hallway POMDP as a ``.pomdp`` file.
+
+Bad arguments give one line on stderr, exit code 2 and no output file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from saem_repro.io import atomic_path
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line instead of usage + message
+        raise CliError(f"{self.prog}: error: {message}")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
+    return value
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def _build_parser() -> _Parser:
+    parser = _Parser(prog="saem-repro", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="one SAEM run -> tidy table of exact values per iteration")
+    run.add_argument("--env", required=True, help="'chain', 'hallway' or a path to a .pomdp file")
+    run.add_argument("--m", type=_positive_int, required=True, help="trajectories per iteration")
+    run.add_argument("--seed", type=_nonnegative_int, default=0)
+    run.add_argument("--iterations", type=_nonnegative_int, default=None,
+                     help="SAEM iterations (default: 100 for chain, 200 otherwise)")
+    run.add_argument("--delta", type=float, default=None,
+                     help="length prior parameter, gamma <= delta < 1 (default: gamma for chain, 0.99 otherwise)")
+    run.add_argument("--schedule", default=None, help="step sizes: constant:c | power:p | burnin:K,power:p")
+    run.add_argument("--variant", choices=("infinite", "finite", "terminal"), default="infinite")
+    run.add_argument("--horizon", type=_positive_int, default=None, help="H for --variant finite")
+    run.add_argument("--q0", type=float, default=0.0, help="initial constant Q_0 (>= 0)")
+    run.add_argument("--out", required=True, help="output table (.parquet or .csv)")
+    run.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+
+    hw = sub.add_parser("hallway-model", help="write the generated Hallway POMDP as a .pomdp file")
+    hw.add_argument("--out", required=True)
+    return parser
+
+
+#: Defaults per built-in environment: the paper's Section 6 settings.
+ENV_DEFAULTS = {"chain": {"delta": None, "iterations": 100}, "hallway": {"delta": 0.99, "iterations": 200}}
+FILE_DEFAULTS = {"delta": 0.99, "iterations": 200}
+
+
+def _cmd_run(args: argparse.Namespace) -> None:
+    import numpy as np
+    from tqdm.auto import tqdm
+
+    from saem_repro.models import load_env
+    from saem_repro.models.pomdp_format import PomdpFormatError
+    from saem_repro.saem import DEFAULT_SCHEDULE, parse_schedule, run_saem
+
+    out = Path(args.out)
+    if out.suffix not in (".parquet", ".csv"):
+        raise CliError(f"saem-repro run: error: --out {args.out!r}: expected a .parquet or .csv file")
+    try:
+        model = load_env(args.env)
+    except PomdpFormatError as exc:
+        raise CliError(f"saem-repro run: error: --env: {exc}") from None
+    except (OSError, ValueError) as exc:
+        raise CliError(f"saem-repro run: error: --env {args.env!r}: {exc}") from None
+    defaults = ENV_DEFAULTS.get(str(args.env), FILE_DEFAULTS)
+    iterations = args.iterations if args.iterations is not None else defaults["iterations"]
+    delta = args.delta if args.delta is not None else defaults["delta"]
+    if delta is None:
+        delta = model.discount
+    gamma = model.discount
+    if not (gamma < delta < 1.0 or np.isclose(delta, gamma, rtol=0, atol=1e-12)):
+        raise CliError(
+            f"saem-repro run: error: --delta {delta!r}: must satisfy gamma < delta < 1 (gamma = {gamma}), "
+            f"or equal gamma (the constant-b limit)"
+        )
+    schedule = args.schedule or DEFAULT_SCHEDULE
+    try:
+        parse_schedule(schedule)
+    except ValueError as exc:
+        raise CliError(f"saem-repro run: error: --schedule: {exc}") from None
+    if args.variant == "finite" and args.horizon is None:
+        raise CliError("saem-repro run: error: --variant finite needs --horizon")
+    if args.q0 < 0:
+        raise CliError(f"saem-repro run: error: --q0 {args.q0!r}: must be >= 0")
+
+    bar = tqdm(total=iterations, desc=f"saem {model.name} m={args.m}", unit="it", delay=2.0,
+               disable=True if args.no_progress else None, file=sys.stderr)
+    try:
+        result = run_saem(
+            model, args.m, iterations, args.seed, schedule=schedule, delta=delta,
+            variant=args.variant, horizon=args.horizon, q0=args.q0,
+            env_name=str(args.env) if str(args.env) in ENV_DEFAULTS else model.name,
+            progress=lambda k: bar.update(1),
+        )
+    finally:
+        bar.close()
+    with atomic_path(out) as tmp:
+        if out.suffix == ".parquet":
+            result.table.to_parquet(tmp, index=False)
+        else:
+            result.table.to_csv(tmp, index=False)
+    last = result.table.iloc[-1]
+    print(f"{model.name}: m={args.m} seed={args.seed} iterations={iterations} "
+          f"final value {last['value']:.6g} ({int(last['env_steps'])} env steps) -> {out}")
+
+
+def _cmd_hallway_model(args: argparse.Namespace) -> None:
+    from saem_repro.models.hallway import hallway
+    from saem_repro.models.pomdp_format import write_pomdp
+
+    write_pomdp(hallway(), args.out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _build_parser()
+    try:
+        args = parser.parse_args(argv)
+        {"run": _cmd_run, "hallway-model": _cmd_hallway_model}[args.command](args)
+    except CliError as exc:
+        print(str(exc).splitlines()[0], file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

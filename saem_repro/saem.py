@@ -1,0 +1,214 @@
+"""The SAEM loop of Section 5.2: optimistic policy iteration by mixture learning.
+
+Each iteration ``k = 1, 2, ...``
+
+1. samples ``m`` trajectories from the MDP/POMDP with the previous policy ``pi_{k-1}`` and
+   computes the importance-weighted count statistic ``S_k`` (the last term of eq. 38,
+   weights of eq. 30; :class:`saem_repro.sampler.SaemSampler`);
+2. smooths it into the action-value table (eq. 38, :func:`saem_update_q`)::
+
+       Q_k = (1 - alpha_k) Q_{k-1} + alpha_k S_k
+
+3. maximises ``F_k(pi) = sum_xu Q_k(x, u) log pi_ux`` (eq. 39), i.e. normalises each row
+   (eq. 40, :func:`policy_from_q`)::
+
+       pi_k(u | x) ∝ Q_k(x, u)
+
+The paper leaves open the step sizes ``alpha_k``, the initial table ``Q_0`` and the number
+of iterations; all three are parameters here (see ``paper_notes.md`` for the sweep that
+chose the defaults).
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+
+from saem_repro.evaluation import make_value_function
+from saem_repro.models.tabular import TabularModel
+from saem_repro.sampler import SaemSampler, iteration_key
+
+#: Default step-size schedule, chosen by the sweep recorded in paper_notes.md.
+DEFAULT_SCHEDULE = "constant:1"
+
+
+# --------------------------------------------------------------------------------------
+# Step sizes
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class StepSizes:
+    """A step-size schedule ``alpha_k``, ``k >= 1``, parsed from a short text spec.
+
+    Specs:
+
+    * ``constant:c`` -- ``alpha_k = c`` for ``c`` in (0, 1]; ``constant:1`` is plain
+      (non-smoothed) Monte Carlo EM: ``Q_k = S_k``.
+    * ``power:p`` -- ``alpha_k = k**-p`` for ``p`` in (0, 1]. For ``p`` in (1/2, 1] this meets
+      the stochastic-approximation conditions ``sum alpha = inf``, ``sum alpha^2 < inf``
+      that the SAEM convergence theorem (Delyon et al., 1999) assumes.
+    * ``burnin:K,power:p`` -- ``alpha_k = 1`` for ``k <= K``, then ``(k - K + 1)**-p``: a
+      burn-in of plain EM steps followed by a decaying, convergent schedule.
+    """
+
+    spec: str
+    kind: str
+    value: float
+    burnin: int = 0
+
+    def __call__(self, k: int) -> float:
+        if k < 1:
+            raise ValueError(f"step sizes are defined for k >= 1, got k={k}")
+        if self.kind == "constant":
+            return self.value
+        if k <= self.burnin:
+            return 1.0
+        return float((k - self.burnin + (1 if self.burnin else 0)) ** -self.value)
+
+    @property
+    def satisfies_sa_conditions(self) -> bool:
+        """True when ``sum alpha_k = inf`` and ``sum alpha_k^2 < inf``."""
+        return self.kind == "power" and 0.5 < self.value <= 1.0
+
+
+_SPEC = re.compile(r"^(?:burnin:(?P<K>\d+),)?(?P<kind>constant|power):(?P<v>[0-9.eE+-]+)$")
+
+
+def parse_schedule(spec: str) -> StepSizes:
+    """Parse a step-size spec (see :class:`StepSizes`); raises ``ValueError`` naming it."""
+    match = _SPEC.match(spec.strip())
+    if not match:
+        raise ValueError(f"schedule {spec!r}: expected 'constant:c', 'power:p' or 'burnin:K,power:p'")
+    kind = match["kind"]
+    try:
+        value = float(match["v"])
+    except ValueError:
+        raise ValueError(f"schedule {spec!r}: {match['v']!r} is not a number") from None
+    burnin = int(match["K"] or 0)
+    if kind == "constant" and not 0.0 < value <= 1.0:
+        raise ValueError(f"schedule {spec!r}: constant step size must be in (0, 1]")
+    if kind == "power" and not 0.0 < value <= 1.0:
+        raise ValueError(f"schedule {spec!r}: power exponent must be in (0, 1]")
+    if burnin and kind != "power":
+        raise ValueError(f"schedule {spec!r}: a burn-in is followed by a power schedule")
+    return StepSizes(spec=spec.strip(), kind=kind, value=value, burnin=burnin)
+
+
+# --------------------------------------------------------------------------------------
+# Eq. (38) and eq. (40)
+# --------------------------------------------------------------------------------------
+def saem_update_q(q_prev: np.ndarray, statistic: np.ndarray, alpha: float) -> np.ndarray:
+    """Eq. (38): ``Q_k = (1 - alpha_k) Q_{k-1} + alpha_k S_k`` (returns a new array)."""
+    return (1.0 - alpha) * q_prev + alpha * statistic
+
+
+def policy_from_q(q: np.ndarray, previous_policy: np.ndarray) -> np.ndarray:
+    """Eq. (40): ``pi_k(u | x) ∝ Q_k(x, u)``, the M-step maximiser of eq. (39).
+
+    A row of ``Q_k`` with no mass (an input never reached with a reward so far) carries
+    no information; it keeps its previous policy instead of becoming undefined.
+    """
+    totals = q.sum(axis=1, keepdims=True)
+    has_mass = totals[:, 0] > 0.0
+    policy = previous_policy.copy()
+    policy[has_mass] = q[has_mass] / totals[has_mass]
+    return policy
+
+
+# --------------------------------------------------------------------------------------
+# The loop
+# --------------------------------------------------------------------------------------
+@dataclass
+class SaemResult:
+    """Outcome of :func:`run_saem`.
+
+    ``table`` has one row per iteration (0 = the initial policy): ``iteration``, ``value``
+    (exact value of ``pi_k`` in original reward units), ``env_steps`` (cumulative
+    transitions sampled), ``wall_time_s`` (cumulative sampling + update time, excluding
+    the exact evaluation, which is not part of the algorithm) and the run parameters.
+    """
+
+    table: pd.DataFrame
+    policy: np.ndarray
+    q: np.ndarray
+    policies: np.ndarray | None = None
+
+
+def run_saem(
+    model: TabularModel,
+    m: int,
+    iterations: int,
+    seed: int,
+    *,
+    schedule: str = DEFAULT_SCHEDULE,
+    delta: float | None = None,
+    variant: str = "infinite",
+    horizon: int | None = None,
+    q0: float = 0.0,
+    env_name: str | None = None,
+    keep_policies: bool = False,
+    progress: Callable[[int], None] | None = None,
+) -> SaemResult:
+    """Run SAEM (Section 5.2) from the uniform policy for ``iterations`` iterations.
+
+    ``q0`` is the constant initial table ``Q_0``; with ``alpha_1 = 1`` it has no effect.
+    The run is a pure function of its arguments: iteration ``k`` draws its trajectories
+    from the stream ``iteration_key(seed, k)``.
+    """
+    if iterations < 0:
+        raise ValueError(f"iterations: must be >= 0, got {iterations}")
+    if q0 < 0:
+        raise ValueError(f"q0: must be >= 0 (Q is a weighted count), got {q0}")
+    steps = parse_schedule(schedule)
+    sampler = SaemSampler(model, variant=variant, delta=delta, horizon=horizon)
+    value_of = make_value_function(model)
+
+    policy = model.uniform_policy()
+    q = np.full_like(policy, q0)
+    rows = []
+    env_steps = 0
+    learn_time = 0.0
+    history = [policy.copy()] if keep_policies else None
+
+    def record(k: int, alpha: float) -> None:
+        rows.append((k, value_of(policy), env_steps, learn_time, alpha))
+
+    record(0, np.nan)
+    for k in range(1, iterations + 1):
+        t0 = time.perf_counter()
+        result = sampler.statistic(policy, m, iteration_key(seed, k))
+        alpha = steps(k)
+        q = saem_update_q(q, result.S, alpha)
+        policy = policy_from_q(q, policy)
+        learn_time += time.perf_counter() - t0
+        env_steps += result.env_steps
+        record(k, alpha)
+        if history is not None:
+            history.append(policy.copy())
+        if progress is not None:
+            progress(k)
+
+    table = pd.DataFrame(rows, columns=["iteration", "value", "env_steps", "wall_time_s", "alpha"])
+    table = table.astype({"iteration": "int64", "env_steps": "int64"})
+    params = {
+        "env": env_name or model.name,
+        "m": int(m),
+        "seed": int(seed),
+        "schedule": steps.spec,
+        "delta": float(sampler.delta),
+        "gamma": float(model.discount),
+        "variant": variant,
+        "horizon": int(horizon) if horizon is not None else -1,
+        "q0": float(q0),
+        "iterations": int(iterations),
+    }
+    for i, (key, val) in enumerate(params.items()):
+        table.insert(i, key, val)
+    return SaemResult(
+        table=table, policy=policy, q=q,
+        policies=np.stack(history) if history is not None else None,
+    )
