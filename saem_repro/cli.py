@@ -14,7 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from saem_repro.io import atomic_path
+from saem_repro.io import atomic_path, write_policy_csv
 
 
 class CliError(Exception):
@@ -63,10 +63,15 @@ def _build_parser() -> _Parser:
     run.add_argument("--horizon", type=_positive_int, default=None, help="H for --variant finite")
     run.add_argument("--q0", type=float, default=0.0, help="initial constant Q_0 (>= 0)")
     run.add_argument("--out", required=True, help="output table (.parquet or .csv)")
+    run.add_argument("--policy-out", default=None, help="also write the final policy as a tidy .csv")
+    run.add_argument("--label", default=None, help="env name recorded in the table (default: the model's name)")
     run.add_argument("--no-progress", action="store_true", help="never show a progress bar")
 
     hw = sub.add_parser("hallway-model", help="write the generated Hallway POMDP as a .pomdp file")
     hw.add_argument("--out", required=True)
+
+    jit = sub.add_parser("warm-jit", help="compile every Numba kernel into the on-disk cache; report times")
+    jit.add_argument("--out", default=None, help="also write the report as a .tsv")
     return parser
 
 
@@ -86,6 +91,8 @@ def _cmd_run(args: argparse.Namespace) -> None:
     out = Path(args.out)
     if out.suffix not in (".parquet", ".csv"):
         raise CliError(f"saem-repro run: error: --out {args.out!r}: expected a .parquet or .csv file")
+    if args.policy_out is not None and Path(args.policy_out).suffix != ".csv":
+        raise CliError(f"saem-repro run: error: --policy-out {args.policy_out!r}: expected a .csv file")
     try:
         model = load_env(args.env)
     except PomdpFormatError as exc:
@@ -119,7 +126,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
         result = run_saem(
             model, args.m, iterations, args.seed, schedule=schedule, delta=delta,
             variant=args.variant, horizon=args.horizon, q0=args.q0,
-            env_name=str(args.env) if str(args.env) in ENV_DEFAULTS else model.name,
+            env_name=args.label or (str(args.env) if str(args.env) in ENV_DEFAULTS else model.name),
             progress=lambda k: bar.update(1),
         )
     finally:
@@ -129,9 +136,22 @@ def _cmd_run(args: argparse.Namespace) -> None:
             result.table.to_parquet(tmp, index=False)
         else:
             result.table.to_csv(tmp, index=False)
+    if args.policy_out is not None:
+        write_policy_csv(model, result.policy, args.policy_out)
     last = result.table.iloc[-1]
     print(f"{model.name}: m={args.m} seed={args.seed} iterations={iterations} "
           f"final value {last['value']:.6g} ({int(last['env_steps'])} env steps) -> {out}")
+
+
+def _cmd_warm_jit(args: argparse.Namespace) -> None:
+    from saem_repro.sampler import warm_jit
+
+    report = warm_jit()
+    text = report.to_csv(sep="\t", index=False)
+    print(text, end="")
+    if args.out:
+        with atomic_path(args.out) as tmp:
+            tmp.write_text(text)
 
 
 def _cmd_hallway_model(args: argparse.Namespace) -> None:
@@ -145,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = _build_parser()
     try:
         args = parser.parse_args(argv)
-        {"run": _cmd_run, "hallway-model": _cmd_hallway_model}[args.command](args)
+        {"run": _cmd_run, "hallway-model": _cmd_hallway_model, "warm-jit": _cmd_warm_jit}[args.command](args)
     except CliError as exc:
         print(str(exc).splitlines()[0], file=sys.stderr)
         return 2

@@ -1,4 +1,6 @@
-"""Atomic file output: a reader (or an interrupted workflow) never sees a partial file.
+"""File output: atomic writes, and policy tables as tidy csv.
+
+A reader (or an interrupted workflow) never sees a partial file.
 
 Everything the package writes goes through :func:`atomic_path`: the content is written
 to a temporary file in the destination folder and moved into place with
@@ -41,3 +43,34 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
     """Write ``text`` to ``path`` atomically (UTF-8)."""
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
+
+
+def write_policy_csv(model, policy, path) -> None:
+    """A policy table as tidy csv: input (state or observation name), action, probability."""
+    import pandas as pd
+
+    inputs = model.observation_names if model.is_pomdp else model.state_names
+    frame = pd.DataFrame(
+        [(x, u, float(policy[i, j])) for i, x in enumerate(inputs) for j, u in enumerate(model.action_names)],
+        columns=["input", "action", "probability"],
+    )
+    with atomic_path(path) as tmp:
+        frame.to_csv(tmp, index=False, float_format="%.17g")
+
+
+def read_policy_csv(model, path):
+    """Inverse of :func:`write_policy_csv` for the same model (validates the names)."""
+    import numpy as np
+    import pandas as pd
+
+    frame = pd.read_csv(path, dtype={"input": str, "action": str})
+    inputs = list(model.observation_names if model.is_pomdp else model.state_names)
+    actions = list(model.action_names)
+    policy = np.full((len(inputs), len(actions)), np.nan)
+    for row in frame.itertuples(index=False):
+        if row.input not in inputs or row.action not in actions:
+            raise ValueError(f"{path}: unknown input/action {row.input!r}/{row.action!r} for model {model.name}")
+        policy[inputs.index(row.input), actions.index(row.action)] = row.probability
+    if np.isnan(policy).any():
+        raise ValueError(f"{path}: policy table is incomplete for model {model.name}")
+    return policy

@@ -1,0 +1,39 @@
+# Replication workflow for Vlassis & Toussaint (2009). Run: snakemake --cores 2
+# Layout follows the Snakemake workflow catalog: config/ (with a schema), workflow/rules,
+# workflow/scripts. All outputs are written atomically by the package's code.
+import sys
+
+from snakemake.utils import min_version, validate
+
+min_version("8.0")
+
+
+configfile: "config/config.yaml"
+
+
+validate(config, "config/schema.yaml")
+
+from saem_repro.workflow_config import check_config, run_targets
+
+check_config(config)
+
+PYTHON = sys.executable
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/models.smk"
+include: "workflow/rules/runs.smk"
+include: "workflow/rules/aggregate.smk"
+include: "workflow/rules/report.smk"
+
+
+rule all:
+    default_target: True
+    input:
+        "results/curves.csv",
+        "results/final.csv",
+        "results/theorem1.csv",
+        "results/theorem1.md",
+        "results/theorem1.tex",
+        "results/summary.md",
+        expand("figures/{fig}.{ext}", fig=FIGURES, ext=("pdf", "png")),

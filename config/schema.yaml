@@ -1,0 +1,79 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: Configuration of the saem-repro replication workflow.
+type: object
+additionalProperties: false
+required: [seeds, envs, saem, figures, theorem1]
+properties:
+  profile:
+    type: string
+    description: Name of the configuration (free text, recorded in outputs).
+  seeds:
+    type: array
+    description: Random seeds; one run per (env, m, seed).
+    minItems: 1
+    uniqueItems: true
+    items: {type: integer, minimum: 0}
+  envs:
+    type: object
+    description: Experiments by environment name.
+    minProperties: 1
+    propertyNames:
+      enum: [chain, hallway]
+    additionalProperties:
+      type: object
+      additionalProperties: false
+      required: [delta, iterations, ms]
+      properties:
+        delta:
+          description: >
+            Length prior a(T) parameter, gamma < delta < 1; the string 'gamma' selects the
+            documented delta = gamma limit (constant b(t)), allowed for the chain only.
+          oneOf:
+            - {type: number, exclusiveMaximum: 1}
+            - {const: gamma}
+        iterations: {type: integer, minimum: 1}
+        ms:
+          type: array
+          minItems: 1
+          uniqueItems: true
+          items: {type: integer, minimum: 1}
+  saem:
+    type: object
+    additionalProperties: false
+    required: [schedule]
+    properties:
+      schedule:
+        type: string
+        pattern: "^(burnin:[0-9]+,)?(constant|power):[0-9.eE+-]+$"
+      variant: {enum: [infinite, finite, terminal], default: infinite}
+      horizon: {type: integer, minimum: 1}
+      q0: {type: number, minimum: 0, default: 0.0}
+  figures:
+    type: object
+    additionalProperties: false
+    required: [fig1_m, fig2_m_thick, fig2_m_runs]
+    properties:
+      fig1_m: {type: integer, minimum: 1}
+      fig2_m_thick: {type: integer, minimum: 1}
+      fig2_m_runs: {type: integer, minimum: 1}
+  theorem1:
+    type: object
+    additionalProperties: false
+    required: [deltas, n_random, n_mc, seed, learned_m]
+    properties:
+      deltas:
+        type: object
+        additionalProperties:
+          type: array
+          minItems: 1
+          items: {type: number, exclusiveMaximum: 1}
+      n_random: {type: integer, minimum: 0}
+      n_mc: {type: integer, minimum: 100}
+      seed: {type: integer, minimum: 0}
+      learned_m: {type: integer, minimum: 1}
+  resources:
+    type: object
+    additionalProperties: false
+    properties:
+      run_mem_mb: {type: integer, minimum: 100, default: 1000}
+      run_runtime_min: {type: integer, minimum: 1, default: 20}
