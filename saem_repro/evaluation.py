@@ -1,0 +1,443 @@
+"""Exact, model-based policy evaluation (no sampling).
+
+Learning curves in the paper report the value of each policy computed with the model:
+"standard MDP policy evaluation" for the chain (Section 6) and "model-based policy
+evaluation of finite state controllers (Hansen, 1998)" for the memoryless Hallway
+policies. This module implements both, plus policy/value iteration for ``V*`` and the
+forward propagation of ``E[r_t; pi]`` used by the Theorem 1 checks.
+
+Value (eq. 1): ``V(pi) = E[sum_t gamma^t r_t; pi]`` with ``r_t = r(x_t, u_t)``, the
+expected immediate reward ``r[s, a] = sum_s2 P[a, s, s2] R[a, s, s2]``.
+
+Every function takes an optional ``rewards`` array of the shape of ``model.R`` that
+replaces ``model.R`` (e.g. ``model.scaled_rewards()`` for the likelihood in [0, 1]).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse
+import scipy.sparse.linalg
+
+from saem_repro.models.tabular import TabularModel
+
+__all__ = [
+    "PolicyError",
+    "check_policy",
+    "expected_reward_table",
+    "mdp_policy_value",
+    "mdp_policy_q",
+    "optimal_mdp",
+    "MemorylessEvaluator",
+    "PairEvaluator",
+    "memoryless_policy_value",
+    "memoryless_policy_value_pairs",
+    "policy_value",
+    "make_value_function",
+    "expected_rewards",
+]
+
+#: Policy rows must sum to one within this absolute tolerance. Learned policies are
+#: normalised in floating point (errors ~1e-15); 1e-8 still rejects any real mistake.
+POLICY_ROW_ATOL = 1e-8
+
+
+class PolicyError(ValueError):
+    """A policy table has the wrong shape or a row is not a distribution."""
+
+
+# -- input validation ----------------------------------------------------------------------
+
+def check_policy(policy, n_inputs: int, n_actions: int, name: str = "policy",
+                 input_kind: str = "input") -> np.ndarray:
+    """Return ``policy`` as a float64 array after checking shape and rows.
+
+    ``input_kind`` ("state" / "observation") only words the error messages.
+    """
+    arr = np.asarray(policy, dtype=np.float64)
+    if arr.shape != (n_inputs, n_actions):
+        raise PolicyError(
+            f"{name}: expected shape ({n_inputs}, {n_actions}) = ({input_kind}s, actions), got {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        idx = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+        raise PolicyError(f"{name}[{idx}] is not finite")
+    neg = np.argwhere(arr < 0.0)
+    if neg.size:
+        idx = tuple(int(i) for i in neg[0])
+        raise PolicyError(f"{name}[{idx}] = {float(arr[idx])!r} is negative")
+    sums = arr.sum(axis=1)
+    off = np.flatnonzero(np.abs(sums - 1.0) > POLICY_ROW_ATOL)
+    if off.size:
+        row = int(off[0])
+        raise PolicyError(
+            f"{name} row {input_kind}={row} sums to {sums[row]:.12g}, not 1 (tolerance {POLICY_ROW_ATOL:g})"
+        )
+    return arr
+
+
+def _check_state_policy(model: TabularModel, policy) -> np.ndarray:
+    return check_policy(policy, model.n_states, model.n_actions, input_kind="state")
+
+
+def _check_memoryless_policy(model: TabularModel, policy) -> np.ndarray:
+    kind = "observation" if model.is_pomdp else "state"
+    return check_policy(policy, model.n_policy_inputs, model.n_actions, input_kind=kind)
+
+
+def _rewards(model: TabularModel, rewards) -> np.ndarray:
+    if rewards is None:
+        return model.R
+    arr = np.asarray(rewards, dtype=np.float64)
+    if arr.shape != model.R.shape:
+        raise ValueError(f"rewards: expected shape {model.R.shape} like model.R, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("rewards: contains non-finite values")
+    return arr
+
+
+def expected_reward_table(model: TabularModel, rewards=None) -> np.ndarray:
+    """``r[s, a] = sum_s2 P[a, s, s2] R[a, s, s2]`` for ``rewards`` (default ``model.R``)."""
+    if rewards is None:
+        return np.array(model.r)
+    return np.einsum("ast,ast->sa", model.P, _rewards(model, rewards))
+
+
+def _action_independent_O(model: TabularModel) -> bool:
+    """True when ``O[a, s', :]`` is exactly the same array for every action (as in Hallway)."""
+    O = model.O
+    return O is not None and bool(np.all(O == O[:1]))
+
+
+# -- MDP evaluation ------------------------------------------------------------------------
+
+def _mdp_solve(P: np.ndarray, r: np.ndarray, gamma: float, policy: np.ndarray) -> np.ndarray:
+    # P_pi[s, s2] = sum_a pi(a|s) P[a, s, s2];  r_pi[s] = sum_a pi(a|s) r[s, a]
+    P_pi = np.einsum("sa,ast->st", policy, P)
+    r_pi = np.einsum("sa,sa->s", policy, r)
+    n = P_pi.shape[0]
+    return np.linalg.solve(np.eye(n) - gamma * P_pi, r_pi)
+
+
+def mdp_policy_value(model: TabularModel, policy, rewards=None) -> np.ndarray:
+    """``V^pi`` (shape (S,)) of a state-conditioned policy by solving
+    ``(I - gamma P_pi) V = r_pi`` (the Bellman equation of eq. 1).
+
+    For a POMDP model this evaluates the underlying fully observable MDP (the policy
+    sees the state), which gives e.g. an upper bound for memoryless policies.
+    """
+    pi = _check_state_policy(model, policy)
+    return _mdp_solve(model.P, expected_reward_table(model, rewards), model.discount, pi)
+
+
+def mdp_policy_q(model: TabularModel, policy, rewards=None) -> np.ndarray:
+    """``Q^pi[s, a] = r[s, a] + gamma sum_s2 P[a, s, s2] V^pi[s2]``, shape (S, A)."""
+    r = expected_reward_table(model, rewards)
+    V = mdp_policy_value(model, policy, rewards)
+    return r + model.discount * np.einsum("ast,t->sa", model.P, V)
+
+
+def _one_hot(actions: np.ndarray, n_actions: int) -> np.ndarray:
+    pol = np.zeros((actions.size, n_actions))
+    pol[np.arange(actions.size), actions] = 1.0
+    return pol
+
+
+def optimal_mdp(model: TabularModel, method: str = "policy_iteration", rewards=None,
+                tol: float = 1e-10, max_iter: int = 100_000) -> tuple[np.ndarray, np.ndarray]:
+    """Optimal value ``V*`` (S,) and a deterministic optimal policy (S, A) of the MDP.
+
+    ``policy_iteration`` (default, exact): evaluate by a linear solve, improve greedily;
+    an action is replaced only if another one is better by more than a relative
+    ``1e-12`` (so ties cannot make the iteration cycle), and it stops when the policy is
+    stable -- then ``V`` satisfies the Bellman optimality equation up to solver rounding.
+
+    ``value_iteration``: iterate ``V <- max_a Q`` from ``V = 0`` until
+    ``||V_{k+1} - V_k||_inf < tol (1 - gamma) / (2 gamma)``; the greedy policy is then
+    ``tol``-optimal (Puterman 1994, Thm 6.3.1). The returned value is the *exact* value
+    of that greedy policy (one linear solve), hence within ``tol`` of ``V*``.
+
+    For a POMDP model this solves the underlying fully observable MDP.
+    """
+    gamma = model.discount
+    P = model.P
+    r = expected_reward_table(model, rewards)
+    S, A = model.n_states, model.n_actions
+    if method == "policy_iteration":
+        actions = np.argmax(r, axis=1)
+        for _ in range(max_iter):
+            V = _mdp_solve(P, r, gamma, _one_hot(actions, A))
+            Q = r + gamma * np.einsum("ast,t->sa", P, V)
+            best = np.argmax(Q, axis=1)
+            q_cur = Q[np.arange(S), actions]
+            q_best = Q[np.arange(S), best]
+            tie = 1e-12 * max(1.0, float(np.max(np.abs(Q))))
+            improve = q_best > q_cur + tie
+            if not improve.any():
+                return V, _one_hot(actions, A)
+            actions = np.where(improve, best, actions)
+        raise RuntimeError(f"optimal_mdp: policy iteration did not converge in {max_iter} iterations")
+    if method == "value_iteration":
+        if not tol > 0:
+            raise ValueError(f"tol: must be positive, got {tol!r}")
+        threshold = tol * (1.0 - gamma) / (2.0 * gamma)
+        V = np.zeros(S)
+        for _ in range(max_iter):
+            V_new = np.max(r + gamma * np.einsum("ast,t->sa", P, V), axis=1)
+            done = np.max(np.abs(V_new - V)) < threshold
+            V = V_new
+            if done:
+                actions = np.argmax(r + gamma * np.einsum("ast,t->sa", P, V), axis=1)
+                pol = _one_hot(actions, A)
+                return _mdp_solve(P, r, gamma, pol), pol
+        raise RuntimeError(f"optimal_mdp: value iteration did not reach tol={tol:g} in {max_iter} iterations")
+    raise ValueError(f"method: expected 'policy_iteration' or 'value_iteration', got {method!r}")
+
+
+# -- memoryless (finite-state-controller) evaluation ----------------------------------------
+
+class MemorylessEvaluator:
+    """Exact value of stochastic memoryless policies ``pi(u|o)`` in a POMDP.
+
+    A memoryless policy is a finite state controller with one node per observation
+    (Section 6; Hansen 1998). Its value function on (state, observation) pairs solves
+
+        V(s,o) = sum_u pi(u|o) [ r(s,u) + gamma sum_s' P[u,s,s'] sum_o' O[u,s',o'] V(s',o') ],
+
+    and ``V(pi) = sum_s start(s) sum_o Z0(s,o) V(s,o)``. This class solves an exactly
+    equivalent smaller system. With ``X(u,s') = sum_o' O[u,s',o'] V(s',o')`` (value on
+    arrival in ``s'`` via ``u``, before the observation) and
+    ``M[u,s',u'] = sum_o' O[u,s',o'] pi(u'|o')``,
+
+        X(u,s) = sum_u' M[u,s,u'] [ r(s,u') + gamma sum_s'' P[u',s,s''] X(u',s'') ],
+
+    an (A*S)-dimensional system (``reduction="state_action"``). When ``O`` does not
+    depend on the action (Hallway), ``X`` does not either and, with the state-level
+    policy ``pi_S = O @ pi``, ``X`` is the MDP value of ``pi_S`` (an S-dimensional
+    system, ``reduction="state"``). In both cases ``W(s,u) = r(s,u) + gamma sum_s'
+    P[u,s,s'] X(u,s')`` and ``V(s,o) = sum_u pi(u|o) W(s,u)`` in closed form.
+
+    The policy-independent arrays are prepared once, so evaluating many policies along a
+    learning curve costs one small dense solve each. For an MDP model the policy is
+    state-conditioned and this is plain MDP policy evaluation.
+    """
+
+    def __init__(self, model: TabularModel, rewards=None, reduction: str = "auto"):
+        if reduction not in ("auto", "state", "state_action"):
+            raise ValueError(f"reduction: expected 'auto', 'state' or 'state_action', got {reduction!r}")
+        self.model = model
+        self.gamma = model.discount
+        self._r = expected_reward_table(model, rewards)           # (S, A)
+        self._P = np.array(model.P)                                 # (A, S, S)
+        self._start = np.array(model.start)
+        S, A = model.n_states, model.n_actions
+        if not model.is_pomdp:
+            self.reduction = "mdp"
+        elif reduction == "state" and not _action_independent_O(model):
+            raise ValueError("reduction='state' needs an observation model O that does not depend on the action")
+        elif reduction == "auto":
+            self.reduction = "state" if _action_independent_O(model) else "state_action"
+        else:
+            self.reduction = reduction
+        self._eye_S = np.eye(S)
+        if self.reduction == "state":
+            self._O0 = np.array(model.O[0])                         # (S, Obs)
+        elif self.reduction == "state_action":
+            self._O_flat = np.array(model.O).reshape(A * S, model.n_observations)
+            self._Pt = np.ascontiguousarray(self._P.transpose(1, 0, 2))  # (S, A', S'')
+            self._Z0 = np.array(model.initial_observation)
+            self._eye_AS = np.eye(A * S)
+
+    def _check(self, policy) -> np.ndarray:
+        return _check_memoryless_policy(self.model, policy)
+
+    def _solve_W(self, pi: np.ndarray) -> np.ndarray:
+        """``W(s,u)``: value of taking ``u`` in ``s`` (before the next observation)."""
+        S, A = self.model.n_states, self.model.n_actions
+        gamma, P, r = self.gamma, self._P, self._r
+        if self.reduction in ("mdp", "state"):
+            pi_s = pi if self.reduction == "mdp" else self._O0 @ pi      # (S, A)
+            P_pi = np.einsum("sa,ast->st", pi_s, P)
+            r_pi = np.einsum("sa,sa->s", pi_s, r)
+            X = scipy.linalg.solve(self._eye_S - gamma * P_pi, r_pi, check_finite=False)
+            return r + gamma * (P @ X).T                                   # (S, A)
+        M = (self._O_flat @ pi).reshape(A, S, A)                           # M[u, s, u']
+        # K[(u,s), (u',s'')] = M[u,s,u'] P[u',s,s'']
+        K = (M[:, :, :, None] * self._Pt[None, :, :, :]).reshape(A * S, A * S)
+        c = np.einsum("asb,sb->as", M, r).reshape(A * S)
+        X = scipy.linalg.solve(self._eye_AS - gamma * K, c, check_finite=False).reshape(A, S)
+        return r + gamma * np.einsum("ast,at->sa", P, X)
+
+    def action_values(self, policy) -> np.ndarray:
+        """``W[s, u]`` (S, A) as defined above (``Q^pi`` for an MDP)."""
+        return self._solve_W(self._check(policy))
+
+    def state_observation_values(self, policy) -> np.ndarray:
+        """``V[s, o]`` (S, n_policy_inputs); for an MDP only the diagonal is meaningful."""
+        pi = self._check(policy)
+        return self._solve_W(pi) @ pi.T
+
+    def value(self, policy) -> float:
+        """``V(pi) = sum_s start(s) sum_o Z0(s,o) V(s,o)``."""
+        pi = self._check(policy)
+        W = self._solve_W(pi)
+        if self.reduction == "mdp":
+            pi0 = pi
+        elif self.reduction == "state":
+            pi0 = self._O0 @ pi            # Z0 = O[0] when O ignores the action
+        else:
+            pi0 = self._Z0 @ pi
+        # sum_o Z0(s,o) V(s,o) = sum_u (Z0 pi)(s,u) W(s,u)
+        return float(self._start @ np.einsum("su,su->s", pi0, W))
+
+
+class PairEvaluator:
+    """Direct sparse solve of the (state, observation)-pair equations (Hansen 1998).
+
+    Unknowns are ``V(s,o)`` for the pairs reachable from the start distribution under
+    *some* action sequence (a set closed under transitions, so the restricted system is
+    exact): the initial pairs with ``start(s) Z0(s,o) > 0`` and every pair ``(s',o')``
+    with ``P[u,s,s'] O[u,s',o'] > 0`` for a reachable state ``s``. The system is
+
+        V(s,o) - gamma sum_u pi(u|o) sum_{s',o'} P[u,s,s'] O[u,s',o'] V(s',o')
+            = sum_u pi(u|o) r(s,u),
+
+    assembled in ``scipy.sparse`` from policy-independent index arrays prepared once.
+    Slower than :class:`MemorylessEvaluator`; kept as the literal formulation to check it.
+    """
+
+    def __init__(self, model: TabularModel, rewards=None):
+        if not model.is_pomdp:
+            raise ValueError("PairEvaluator: model has no observation model O (use mdp_policy_value)")
+        self.model = model
+        P, O = model.P, model.O
+        S, A, n_obs = model.n_states, model.n_actions, model.n_observations
+        self._r = expected_reward_table(model, rewards)
+        Z0 = model.initial_observation
+
+        # States reachable from the start support under any actions.
+        any_step = (P > 0).any(axis=0)                                  # (S, S)
+        reach = model.start > 0
+        while True:
+            nxt = reach | any_step[reach].any(axis=0)
+            if np.array_equal(nxt, reach):
+                break
+            reach = nxt
+        # Pairs: initial ones, plus arrivals (s', o') from reachable states.
+        from_reach = ((P > 0) & reach[None, :, None]).astype(np.float64)
+        arrive = np.einsum("ast,ato->to", from_reach, (O > 0).astype(np.float64)) > 0
+        pair_mask = arrive | ((model.start[:, None] > 0) & (Z0 > 0))
+        ps, po = np.nonzero(pair_mask)
+        n_pairs = ps.size
+        index = -np.ones((S, n_obs), dtype=np.int64)
+        index[ps, po] = np.arange(n_pairs)
+
+        # Policy-independent transition entries e = (u, s, s', o') with P*O > 0, by s.
+        T = P[:, :, :, None] * O[:, None, :, :]                            # (A, S, S', O')
+        eu, es, es2, eo2 = np.nonzero(T)
+        coef = T[eu, es, es2, eo2]
+        order = np.argsort(es, kind="stable")
+        eu, es, es2, eo2, coef = eu[order], es[order], es2[order], eo2[order], coef[order]
+        counts = np.bincount(es, minlength=S)
+        offsets = np.concatenate(([0], np.cumsum(counts)[:-1]))
+        n_e = counts[ps]
+        rows = np.repeat(np.arange(n_pairs), n_e)
+        first = np.repeat(np.cumsum(n_e) - n_e, n_e)
+        idx = np.arange(rows.size) - first + np.repeat(offsets[ps], n_e)
+        cols = index[es2[idx], eo2[idx]]
+        if np.any(cols < 0):  # cannot happen: arrivals from reachable states are pairs
+            raise AssertionError("PairEvaluator: successor pair outside the reachable set")
+        self._rows, self._cols = rows, cols
+        self._coef = model.discount * coef[idx]
+        self._pol_o, self._pol_u = po[rows], eu[idx]
+        self._ps, self._po = ps, po
+        self._init_weight = model.start[ps] * Z0[ps, po]
+        self.n_pairs = n_pairs
+        self._eye = scipy.sparse.identity(n_pairs, format="csr")
+
+    def pair_values(self, policy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(states, observations, V)`` for every reachable pair."""
+        pi = _check_memoryless_policy(self.model, policy)
+        data = self._coef * pi[self._pol_o, self._pol_u]
+        K = scipy.sparse.csr_matrix((data, (self._rows, self._cols)), shape=(self.n_pairs,) * 2)
+        b = np.einsum("iu,iu->i", pi[self._po], self._r[self._ps])
+        V = scipy.sparse.linalg.spsolve((self._eye - K).tocsc(), b)
+        return self._ps, self._po, np.atleast_1d(V)
+
+    def value(self, policy) -> float:
+        _, _, V = self.pair_values(policy)
+        return float(self._init_weight @ V)
+
+
+def memoryless_policy_value(model: TabularModel, policy, rewards=None) -> float:
+    """Exact value of a memoryless policy (see :class:`MemorylessEvaluator`).
+
+    Builds the evaluator each call; for many policies on one model keep a
+    :class:`MemorylessEvaluator` and call ``.value``.
+    """
+    return MemorylessEvaluator(model, rewards).value(policy)
+
+
+def memoryless_policy_value_pairs(model: TabularModel, policy, rewards=None) -> float:
+    """Same value from the direct (state, observation)-pair sparse solve."""
+    return PairEvaluator(model, rewards).value(policy)
+
+
+def policy_value(model: TabularModel, policy, rewards=None) -> float:
+    """Scalar value of the start distribution, in the units of ``rewards`` (default:
+    the original rewards): ``sum_s start(s) V^pi(s)`` for an MDP, the memoryless value
+    for a POMDP. This is what learning curves report."""
+    if model.is_pomdp:
+        return memoryless_policy_value(model, policy, rewards)
+    return float(model.start @ mdp_policy_value(model, policy, rewards))
+
+
+def make_value_function(model: TabularModel, rewards=None):
+    """A callable ``policy -> policy_value(model, policy, rewards)`` that prepares the
+    policy-independent arrays once (a :class:`MemorylessEvaluator`), for evaluating
+    every iterate of a learning curve."""
+    return MemorylessEvaluator(model, rewards).value
+
+
+# -- finite-horizon reward expectations ------------------------------------------------------
+
+def expected_rewards(model: TabularModel, policy, horizon: int, rewards=None) -> np.ndarray:
+    """``E[r_t; pi]`` for ``t = 0..horizon`` (shape ``(horizon + 1,)``).
+
+    Forward propagation of the state distribution ``d_t(s)`` (MDP, policy on states) or
+    of the joint ``d_t(s, o)`` (POMDP, memoryless policy on observations), starting from
+    ``d_0(s, o) = start(s) Z0(s, o)``:
+
+        E[r_t] = sum_{s,o} d_t(s,o) sum_u pi(u|o) r(s,u),
+        d_{t+1}(s',o') = sum_{s,o,u} d_t(s,o) pi(u|o) P[u,s,s'] O[u,s',o'].
+
+    These are the terms ``E[r_t; pi]`` of eqs. (8) and (22). Independent of the linear
+    solves above, which makes it a check on them.
+    """
+    horizon = int(horizon)
+    if horizon < 0:
+        raise ValueError(f"horizon: must be >= 0, got {horizon}")
+    r = expected_reward_table(model, rewards)
+    P = model.P
+    out = np.empty(horizon + 1)
+    if not model.is_pomdp:
+        pi = _check_state_policy(model, policy)
+        P_pi = np.einsum("sa,ast->st", pi, P)
+        r_pi = np.einsum("sa,sa->s", pi, r)
+        d = np.array(model.start)
+        for t in range(horizon + 1):
+            out[t] = d @ r_pi
+            d = d @ P_pi
+        return out
+    pi = _check_memoryless_policy(model, policy)
+    O = model.O
+    d = model.start[:, None] * model.initial_observation      # (S, Obs)
+    for t in range(horizon + 1):
+        q = d @ pi                                              # q(s,u) = P(x_t = s, u_t = u)
+        out[t] = np.einsum("su,su->", q, r)
+        arrive = np.einsum("su,ust->ut", q, P)                  # P(u_t = u, x_{t+1} = s')
+        d = np.einsum("ut,uto->to", arrive, O)
+    return out

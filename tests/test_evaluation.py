@@ -1,0 +1,385 @@
+"""Exact evaluators vs plain-Python references, vs each other and vs Monte Carlo.
+
+Monte Carlo bounds: a sample mean of ``n`` i.i.d. terms is compared with its exact
+expectation within ``Z = 5`` standard errors (plus any stated deterministic truncation
+bias). For a normal limit the chance of a false failure is 5.7e-7 per comparison, so the
+fixed seeds below are not tuned: any seed passes with overwhelming probability.
+"""
+
+from __future__ import annotations
+
+import itertools
+import timeit
+
+import numpy as np
+import pytest
+
+from saem_repro.evaluation import (
+    MemorylessEvaluator,
+    PairEvaluator,
+    PolicyError,
+    check_policy,
+    expected_rewards,
+    make_value_function,
+    mdp_policy_q,
+    mdp_policy_value,
+    memoryless_policy_value,
+    memoryless_policy_value_pairs,
+    optimal_mdp,
+    policy_value,
+)
+from saem_repro.models import chain, load_env
+from saem_repro.models.tabular import TabularModel
+from saem_repro.simulate import Categorical, simulate_discounted_returns, simulate_episodes, simulate_rewards
+
+Z = 5.0
+
+
+# -- model builders ---------------------------------------------------------------------
+
+def _sparse_rows(rng, shape, n_support):
+    """Random distributions over the last axis with ``n_support`` nonzero entries per row."""
+    out = np.zeros(shape)
+    flat = out.reshape(-1, shape[-1])
+    for row in flat:
+        idx = rng.choice(shape[-1], size=min(n_support, shape[-1]), replace=False)
+        row[idx] = rng.dirichlet(np.ones(idx.size))
+    return out
+
+
+def random_model(seed, S=4, A=2, n_obs=None, gamma=0.9, action_dependent_O=True, r_range=(-1.0, 3.0)):
+    rng = np.random.default_rng(seed)
+    P = _sparse_rows(rng, (A, S, S), n_support=max(2, S // 2))
+    R = rng.uniform(*r_range, size=(A, S, S))
+    start = rng.dirichlet(np.ones(S))
+    O = None
+    if n_obs is not None:
+        if action_dependent_O:
+            O = _sparse_rows(rng, (A, S, n_obs), n_support=2)
+        else:
+            O = np.broadcast_to(_sparse_rows(rng, (1, S, n_obs), n_support=2), (A, S, n_obs))
+    return TabularModel(P=P, R=R, start=start, discount=gamma, O=O, name=f"random{seed}")
+
+
+def random_policy(model, seed):
+    return np.random.default_rng(seed).dirichlet(np.ones(model.n_actions), size=model.n_policy_inputs)
+
+
+def chain_as_pomdp():
+    """The chain with O = identity for every action: the observation reveals the state."""
+    m = chain()
+    O = np.broadcast_to(np.eye(m.n_states), (m.n_actions, m.n_states, m.n_states))
+    return TabularModel(P=m.P, R=m.R, start=m.start, discount=m.discount, O=O, name="chain-pomdp")
+
+
+@pytest.fixture(scope="module")
+def hallway():
+    return load_env("hallway")
+
+
+# -- plain-Python references --------------------------------------------------------------
+
+def reference_mdp_value(model, pi, sweeps=3000):
+    """Gauss-Seidel iteration of the Bellman equation with explicit loops."""
+    S, A, g = model.n_states, model.n_actions, model.discount
+    V = [0.0] * S
+    for _ in range(sweeps):
+        for s in range(S):
+            V[s] = sum(pi[s][a] * sum(model.P[a][s][t] * (model.R[a][s][t] + g * V[t]) for t in range(S))
+                       for a in range(A))
+    return np.array(V)
+
+
+def reference_memoryless_value(model, pi, sweeps=400):
+    """Fixed-point iteration of the (state, observation) equations, explicit loops."""
+    S, A, n_obs, g = model.n_states, model.n_actions, model.n_observations, model.discount
+    P, O, R = model.P.tolist(), model.O.tolist(), model.R.tolist()
+    V = [[0.0] * n_obs for _ in range(S)]
+    for _ in range(sweeps):
+        new = [[0.0] * n_obs for _ in range(S)]
+        for s in range(S):
+            for o in range(n_obs):
+                tot = 0.0
+                for u in range(A):
+                    q = 0.0
+                    for s2 in range(S):
+                        cont = sum(O[u][s2][o2] * V[s2][o2] for o2 in range(n_obs))
+                        q += P[u][s][s2] * (R[u][s][s2] + g * cont)
+                    tot += pi[o][u] * q
+                new[s][o] = tot
+        V = new
+    Z0 = model.initial_observation
+    return sum(model.start[s] * Z0[s][o] * V[s][o] for s in range(S) for o in range(n_obs))
+
+
+def reference_expected_reward(model, pi, t):
+    """``E[r_t]`` by enumerating every (s, o, u) path of length t (tiny models only)."""
+    S, A, n_obs = model.n_states, model.n_actions, model.n_observations
+    Z0, r = model.initial_observation, model.r
+
+    def rec(s, o, depth):
+        total = 0.0
+        for u in range(A):
+            pu = pi[o][u]
+            if depth == t:
+                total += pu * r[s][u]
+                continue
+            for s2 in range(S):
+                for o2 in range(n_obs):
+                    w = pu * model.P[u][s][s2] * model.O[u][s2][o2]
+                    if w:
+                        total += w * rec(s2, o2, depth + 1)
+        return total
+
+    return sum(model.start[s] * Z0[s][o] * rec(s, o, 0) for s in range(S) for o in range(n_obs)
+               if model.start[s] * Z0[s][o])
+
+
+# -- MDP: chain ---------------------------------------------------------------------------
+
+def test_chain_optimal_policy_is_always_a():
+    model = chain()
+    for method in ("policy_iteration", "value_iteration"):
+        V, pol = optimal_mdp(model, method=method)
+        assert pol.shape == (5, 2)
+        assert np.array_equal(pol, np.tile([1.0, 0.0], (5, 1))), method
+
+
+def test_chain_vstar_satisfies_bellman_optimality_and_dominates_all_deterministic_policies():
+    model = chain()
+    V, pol = optimal_mdp(model)
+    Q = model.r + model.discount * np.einsum("ast,t->sa", model.P, V)
+    np.testing.assert_allclose(V, Q.max(axis=1), rtol=0, atol=1e-10 * np.abs(V).max())
+    # V* is the elementwise maximum over all 2^5 deterministic policies.
+    best = np.full(5, -np.inf)
+    for actions in itertools.product(range(2), repeat=5):
+        det = np.eye(2)[list(actions)]
+        best = np.maximum(best, mdp_policy_value(model, det))
+    np.testing.assert_allclose(V, best, rtol=1e-12)
+    V_vi, _ = optimal_mdp(model, method="value_iteration", tol=1e-8)
+    assert np.max(np.abs(V_vi - V)) <= 1e-8
+
+
+def test_mdp_value_matches_plain_python_reference_and_q_is_consistent():
+    for seed in range(3):
+        model = random_model(seed, S=5, A=3)
+        pi = random_policy(model, seed + 10)
+        V = mdp_policy_value(model, pi)
+        np.testing.assert_allclose(V, reference_mdp_value(model, pi.tolist(), sweeps=400), rtol=0, atol=1e-9)
+        Q = mdp_policy_q(model, pi)
+        np.testing.assert_allclose((pi * Q).sum(axis=1), V, rtol=0, atol=1e-10)
+
+
+def test_policy_value_original_units_equals_unscaled_scaled_value():
+    model = chain()                    # rewards 0..10: scale 10, so the map is non-trivial
+    pi = random_policy(model, 3)
+    v = policy_value(model, pi)
+    v01 = policy_value(model, pi, rewards=model.scaled_rewards())
+    assert model.reward_scaling() == (0.0, 10.0)
+    assert abs(model.unscale_value(v01) - v) <= 1e-10 * abs(v)
+    assert v == pytest.approx(float(model.start @ mdp_policy_value(model, pi)), rel=1e-13)
+
+
+@pytest.mark.parametrize("start_uniform", [False, True])
+def test_chain_value_vs_monte_carlo(start_uniform):
+    """Discounted returns truncated at H; bias <= gamma^(H+1) max R / (1-gamma)."""
+    m = chain()
+    start = np.full(5, 0.2) if start_uniform else m.start
+    model = TabularModel(P=m.P, R=m.R, start=start, discount=m.discount)
+    pi = random_policy(model, 7)
+    H, n = 1200, 8000
+    bias = model.discount ** (H + 1) * 10.0 / (1 - model.discount)     # ~5.7e-3
+    ret = simulate_discounted_returns(model, pi, n, H, np.random.default_rng(11 + start_uniform))
+    se = ret.std(ddof=1) / np.sqrt(n)
+    exact = policy_value(model, pi)
+    assert abs(ret.mean() - exact) <= Z * se + bias, (ret.mean(), exact, se)
+
+
+def _check_per_step_rewards(model, pi, H, n, seed):
+    """Column means of simulated r_t vs E[r_t], with the exact variance from the model:
+    Var r_t = E[r_t^2] - E[r_t]^2, E[r_t^2] = expected_rewards with R**2 (same paths)."""
+    rew = simulate_rewards(model, pi, n, H, np.random.default_rng(seed))
+    assert rew.shape == (n, H + 1)
+    mean = expected_rewards(model, pi, H)
+    second = expected_rewards(model, pi, H, rewards=np.asarray(model.R) ** 2)
+    var = np.maximum(second - mean ** 2, 0.0)
+    err = np.abs(rew.mean(axis=0) - mean)
+    assert np.all(err <= Z * np.sqrt(var / n) + 1e-12), np.max(err / np.sqrt(var / n + 1e-300))
+
+
+def test_expected_rewards_vs_simulated_rewards_chain_and_pomdp(hallway):
+    _check_per_step_rewards(chain(), random_policy(chain(), 1), H=25, n=20000, seed=1)
+    pomdp = random_model(5, S=4, A=2, n_obs=3)
+    _check_per_step_rewards(pomdp, random_policy(pomdp, 2), H=25, n=20000, seed=2)
+    _check_per_step_rewards(hallway, random_policy(hallway, 3), H=25, n=20000, seed=3)
+
+
+def test_expected_rewards_matches_path_enumeration():
+    model = random_model(21, S=2, A=2, n_obs=2)
+    pi = random_policy(model, 4)
+    E = expected_rewards(model, pi, 3)
+    ref = [reference_expected_reward(model, pi.tolist(), t) for t in range(4)]
+    np.testing.assert_allclose(E, ref, rtol=1e-12, atol=1e-14)
+
+
+def test_discounted_expected_rewards_sum_to_value(hallway):
+    """sum_t gamma^t E[r_t] (forward propagation) = V (linear solve); tail <= gamma^(H+1) max|r|/(1-gamma)."""
+    for model, pi in [(chain(), random_policy(chain(), 0)),
+                      (random_model(8, S=5, A=3, n_obs=4), None),
+                      (hallway, hallway.uniform_policy())]:
+        if pi is None:
+            pi = random_policy(model, 9)
+        g = model.discount
+        H = int(np.ceil(np.log(1e-14) / np.log(g)))
+        tail = g ** (H + 1) * np.abs(model.R).max() / (1 - g)
+        E = expected_rewards(model, pi, H)
+        assert abs(E @ g ** np.arange(H + 1) - policy_value(model, pi)) <= tail + 1e-11
+
+
+# -- memoryless POMDP evaluation ------------------------------------------------------------
+
+def test_identity_observations_give_the_mdp_value():
+    pomdp, mdp = chain_as_pomdp(), chain()
+    for seed in range(3):
+        pi = random_policy(mdp, seed)
+        v_mdp = mdp_policy_value(mdp, pi)
+        for reduction in ("auto", "state", "state_action"):
+            ev = MemorylessEvaluator(pomdp, reduction=reduction)
+            assert abs(ev.value(pi) - v_mdp[0]) <= 1e-10 * abs(v_mdp[0])
+            np.testing.assert_allclose(np.diag(ev.state_observation_values(pi)), v_mdp, rtol=1e-12)
+        assert abs(memoryless_policy_value_pairs(pomdp, pi) - v_mdp[0]) <= 1e-10 * abs(v_mdp[0])
+    assert MemorylessEvaluator(pomdp).reduction == "state"
+
+
+def test_memoryless_value_matches_plain_python_reference():
+    for seed, dep in [(1, True), (2, False)]:
+        model = random_model(seed, S=3, A=2, n_obs=2, gamma=0.8, action_dependent_O=dep)
+        pi = random_policy(model, seed + 5)
+        ref = reference_memoryless_value(model, pi.tolist())
+        assert abs(memoryless_policy_value(model, pi) - ref) <= 1e-10
+        assert abs(memoryless_policy_value_pairs(model, pi) - ref) <= 1e-10
+
+
+@pytest.mark.parametrize("seed,dep", [(0, True), (1, True), (2, False), (3, False), (4, True)])
+def test_pairs_and_reduced_solvers_agree_on_random_pomdps(seed, dep):
+    model = random_model(seed, S=6, A=3, n_obs=4, gamma=0.95, action_dependent_O=dep)
+    ev, pe = MemorylessEvaluator(model), PairEvaluator(model)
+    assert ev.reduction == ("state_action" if dep else "state")
+    for k in range(4):
+        pi = random_policy(model, 100 + k)
+        assert abs(ev.value(pi) - pe.value(pi)) <= 1e-10
+        ps, po, V = pe.pair_values(pi)
+        np.testing.assert_allclose(ev.state_observation_values(pi)[ps, po], V, rtol=0, atol=1e-10)
+        if not dep:
+            sa = MemorylessEvaluator(model, reduction="state_action")
+            assert abs(sa.value(pi) - pe.value(pi)) <= 1e-10
+
+
+def test_pairs_and_reduced_solvers_agree_on_hallway(hallway):
+    ev, sa, pe = MemorylessEvaluator(hallway), MemorylessEvaluator(hallway, reduction="state_action"), \
+        PairEvaluator(hallway)
+    assert ev.reduction == "state"
+    for k in range(3):
+        pi = hallway.uniform_policy() if k == 0 else random_policy(hallway, k)
+        v = pe.value(pi)
+        assert abs(ev.value(pi) - v) <= 1e-10
+        assert abs(sa.value(pi) - v) <= 1e-10
+
+
+def test_memoryless_value_vs_monte_carlo_random_pomdp():
+    model = random_model(12, S=5, A=3, n_obs=3, gamma=0.9)
+    pi = random_policy(model, 13)
+    H, n = 300, 20000
+    bias = model.discount ** (H + 1) * np.abs(model.R).max() / (1 - model.discount)   # ~5e-13
+    ret = simulate_discounted_returns(model, pi, n, H, np.random.default_rng(14))
+    se = ret.std(ddof=1) / np.sqrt(n)
+    assert abs(ret.mean() - memoryless_policy_value(model, pi)) <= Z * se + bias
+
+
+def test_memoryless_value_vs_monte_carlo_hallway(hallway):
+    pi = random_policy(hallway, 21)
+    H, n = 400, 15000
+    bias = hallway.discount ** (H + 1) * 1.0 / (1 - hallway.discount)                   # ~2.4e-8
+    ret = simulate_discounted_returns(hallway, pi, n, H, np.random.default_rng(22))
+    se = ret.std(ddof=1) / np.sqrt(n)
+    assert abs(ret.mean() - policy_value(hallway, pi)) <= Z * se + bias
+
+
+def test_value_function_factory_and_speed_on_hallway(hallway):
+    value_of = make_value_function(hallway)
+    pis = [random_policy(hallway, k) for k in range(10)]
+    for pi in pis[:3]:
+        assert value_of(pi) == pytest.approx(memoryless_policy_value_pairs(hallway, pi), abs=1e-10)
+    per_policy = min(timeit.repeat(lambda: [value_of(p) for p in pis], number=5, repeat=3)) / 50
+    # Target is 2 ms per policy; 10x slack keeps this robust on a loaded machine.
+    assert per_policy < 0.02, f"{1e3 * per_policy:.3f} ms per policy"
+
+
+# -- simulator --------------------------------------------------------------------------------
+
+def test_categorical_respects_support_and_frequencies():
+    probs = np.array([[0.0, 0.3, 0.0, 0.7], [0.5, 0.5 - 1e-6, 0.0, 0.0]])   # row 2 sums to 1 - 1e-6
+    cat = Categorical(probs)
+    rng = np.random.default_rng(0)
+    n = 40000
+    for row in range(2):
+        x = cat.sample(np.full(n, row), rng)
+        assert set(np.unique(x)) <= set(np.flatnonzero(probs[row]))
+        p = probs[row] / probs[row].sum()
+        freq = np.bincount(x, minlength=4) / n
+        assert np.all(np.abs(freq - p) <= Z * np.sqrt(p * (1 - p) / n) + 1e-12)
+
+
+def test_simulated_episodes_follow_the_model_support():
+    model = random_model(3, S=5, A=2, n_obs=3)
+    pi = random_policy(model, 1)
+    ep = simulate_episodes(model, pi, 500, 20, np.random.default_rng(0))
+    s, o, u = ep.states, ep.observations, ep.actions
+    assert np.all(model.start[s[:, 0]] > 0)
+    assert np.all(model.initial_observation[s[:, 0], o[:, 0]] > 0)
+    assert np.all(model.P[u[:, :-1], s[:, :-1], s[:, 1:]] > 0)
+    assert np.all(model.O[u[:, :-1], s[:, 1:], o[:, 1:]] > 0)
+    assert np.all(pi[o, u] > 0)
+    np.testing.assert_array_equal(ep.rewards[:, :-1], model.R[u[:, :-1], s[:, :-1], s[:, 1:]])
+
+
+# -- error paths ------------------------------------------------------------------------------
+
+def test_bad_policies_are_rejected_with_clear_errors(hallway):
+    m = chain()
+    with pytest.raises(PolicyError, match=r"expected shape \(5, 2\)"):
+        mdp_policy_value(m, np.full((4, 2), 0.5))
+    bad = m.uniform_policy()
+    bad[2] = [0.7, 0.7]
+    with pytest.raises(PolicyError, match="row state=2 sums to 1.4"):
+        policy_value(m, bad)
+    neg = m.uniform_policy()
+    neg[1] = [1.5, -0.5]
+    with pytest.raises(PolicyError, match=r"policy\[\(1, 1\)\] = -0.5 is negative"):
+        mdp_policy_value(m, neg)
+    nan = m.uniform_policy()
+    nan[0, 0] = np.nan
+    with pytest.raises(PolicyError, match="not finite"):
+        check_policy(nan, 5, 2)
+    with pytest.raises(PolicyError, match=r"\(observations, actions\)"):
+        MemorylessEvaluator(hallway).value(np.full((60, 5), 0.2))     # a state policy on a POMDP
+    with pytest.raises(PolicyError):
+        expected_rewards(hallway, np.full((21, 4), 0.25), 3)
+
+
+def test_other_bad_inputs():
+    m = chain()
+    with pytest.raises(ValueError, match="method"):
+        optimal_mdp(m, method="magic")
+    with pytest.raises(ValueError, match="rewards: expected shape"):
+        policy_value(m, m.uniform_policy(), rewards=np.zeros((2, 5)))
+    with pytest.raises(ValueError, match="reduction='state' needs"):
+        MemorylessEvaluator(random_model(0, n_obs=3), reduction="state")
+    with pytest.raises(ValueError, match="reduction"):
+        MemorylessEvaluator(m, reduction="fast")
+    with pytest.raises(ValueError, match="no observation model"):
+        PairEvaluator(m)
+    with pytest.raises(ValueError, match="horizon"):
+        expected_rewards(m, m.uniform_policy(), -1)
+    with pytest.raises(ValueError, match="n_episodes"):
+        simulate_rewards(m, m.uniform_policy(), 0, 5, np.random.default_rng(0))
