@@ -38,8 +38,8 @@ def _as_float_array(name: str, x, ndim: int) -> np.ndarray:
     if arr.ndim != ndim:
         raise ModelError(f"{name}: expected a {ndim}-d array, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        idx = np.argwhere(~np.isfinite(arr))[0]
-        raise ModelError(f"{name}{list(idx)}: value is not finite")
+        idx = [int(i) for i in np.argwhere(~np.isfinite(arr))[0]]
+        raise ModelError(f"{name}{idx}: value is not finite")
     return arr
 
 
