@@ -9,7 +9,7 @@ forward propagation of ``E[r_t; pi]`` used by the Theorem 1 checks.
 Value (eq. 1): ``V(pi) = E[sum_t gamma^t r_t; pi]`` with ``r_t = r(x_t, u_t)``, the
 expected immediate reward ``r[s, a] = sum_s2 P[a, s, s2] R[a, s, s2]``.
 
-Every function takes an optional ``rewards`` array of the shape of ``model.R`` that
+The evaluators take an optional ``rewards`` array of the shape of ``model.R`` that
 replaces ``model.R`` (e.g. ``model.scaled_rewards()`` for the likelihood in [0, 1]).
 """
 

@@ -28,7 +28,8 @@ from saem_repro.evaluation import (
     optimal_mdp,
     policy_value,
 )
-from saem_repro.models import chain, load_env
+from saem_repro.models import chain
+from saem_repro.models.hallway import hallway as build_hallway
 from saem_repro.models.tabular import TabularModel
 from saem_repro.simulate import Categorical, simulate_discounted_returns, simulate_episodes, simulate_rewards
 
@@ -74,7 +75,9 @@ def chain_as_pomdp():
 
 @pytest.fixture(scope="module")
 def hallway():
-    return load_env("hallway")
+    # Built directly: load_env("hallway") fails on its second call in a process while
+    # saem_repro.models.hallway (the submodule) shadows the package-level hallway().
+    return build_hallway()
 
 
 # -- plain-Python references --------------------------------------------------------------
