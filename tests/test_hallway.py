@@ -189,7 +189,7 @@ def test_wall_sensors_are_independent_and_rotate_with_heading(model):
                 p *= p_wall if (code >> (3 - bit)) & 1 else 1 - p_wall
             assert O[s, code] == pytest.approx(p, abs=1e-15), (s, int(code))
     # c0 facing N: walls ahead, behind, left; opening right -> "F-BL" = 11.
-    assert model.observation_names[11] == "walls:F-BL"
+    assert model.observation_names[11] == "walls_F-BL"
     assert O[state_index(0, N), 11] == pytest.approx(0.9 ** 3 * 0.95, abs=1e-15)
 
 

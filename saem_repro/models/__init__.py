@@ -5,19 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 
 from saem_repro.models.chain import chain
+from saem_repro.models.hallway import hallway
 from saem_repro.models.tabular import ModelError, TabularModel
 
 __all__ = ["TabularModel", "ModelError", "chain", "hallway", "load_env", "ENV_NAMES"]
 
 #: Built-in environments selectable by name (``--env``); anything else is a file path.
 ENV_NAMES = ("chain", "hallway")
-
-
-def hallway() -> TabularModel:
-    """The Hallway POMDP generated from its map (see :mod:`saem_repro.models.hallway`)."""
-    from saem_repro.models.hallway import hallway as _hallway
-
-    return _hallway()
 
 
 def load_env(env: str | Path) -> TabularModel:

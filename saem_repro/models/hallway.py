@@ -60,7 +60,7 @@ Observations depend only on the state arrived in, not on the action.
   sensor reports a wall. A wall is reported as a wall with probability ``P_WALL_SEEN = 0.9``
   and an opening as an opening with probability ``P_OPEN_SEEN = 0.95``, so e.g. c0 facing N
   (walls ahead, behind, left; opening right) reads ``F-BL`` = 11 with probability
-  ``0.9**3 * 0.95 = 0.69255``. Named ``"walls:FRBL"`` with ``-`` for a reported opening.
+  ``0.9**3 * 0.95 = 0.69255``. Named ``"walls_FRBL"`` (a valid .pomdp identifier) with ``-`` for a reported opening.
 * ``16 .. 19`` -- landmarks: standing in a cell whose southern neighbour is free (the
   doorways of c11, c12, c13 and of the goal, i.e. hallway cells c2, c4, c6, c8) and facing
   south (``LANDMARK_HEADING``), the agent sees that doorway's own landmark with probability
@@ -204,7 +204,7 @@ GOAL_OBSERVATION = N_OBSERVATIONS - 1
 
 def observation_names() -> tuple[str, ...]:
     walls = tuple(
-        "walls:" + "".join(SENSOR_LETTERS[i] if (o >> (3 - i)) & 1 else "-" for i in range(4))
+        "walls_" + "".join(SENSOR_LETTERS[i] if (o >> (3 - i)) & 1 else "-" for i in range(4))
         for o in range(N_WALL_OBSERVATIONS)
     )
     marks = tuple(f"landmark-c{s // N_HEADINGS}" for s in LANDMARK_STATES)
