@@ -9,7 +9,6 @@ fixed seeds below are not tuned: any seed passes with overwhelming probability.
 from __future__ import annotations
 
 import itertools
-import timeit
 
 import numpy as np
 import pytest
@@ -308,14 +307,12 @@ def test_memoryless_value_vs_monte_carlo_hallway(hallway):
     assert abs(ret.mean() - policy_value(hallway, pi)) <= Z * se + bias
 
 
-def test_value_function_factory_and_speed_on_hallway(hallway):
+def test_value_function_factory_on_hallway(hallway):
+    # Speed (target 2 ms/policy) is measured by the benchmark suite, not asserted here.
     value_of = make_value_function(hallway)
     pis = [random_policy(hallway, k) for k in range(10)]
-    for pi in pis[:3]:
+    for pi in pis:
         assert value_of(pi) == pytest.approx(memoryless_policy_value_pairs(hallway, pi), abs=1e-10)
-    per_policy = min(timeit.repeat(lambda: [value_of(p) for p in pis], number=5, repeat=3)) / 50
-    # Target is 2 ms per policy; 10x slack keeps this robust on a loaded machine.
-    assert per_policy < 0.02, f"{1e3 * per_policy:.3f} ms per policy"
 
 
 # -- simulator --------------------------------------------------------------------------------

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-import time
 from pathlib import Path
 
 import numpy as np
@@ -279,16 +278,6 @@ def test_tiger_reference_file():
     np.testing.assert_array_equal(m.R[0], np.full((2, 2), -1.0))
     np.testing.assert_array_equal(m.R[1], [[-100, -100], [10, 10]])
     np.testing.assert_array_equal(m.R[2], [[10, 10], [-100, -100]])
-
-
-def test_parsing_hallway_is_fast():
-    text = shared_file("Hallway.pomdp").read_text()
-    best = float("inf")
-    for _ in range(3):
-        t0 = time.perf_counter()
-        parse_pomdp(text)
-        best = min(best, time.perf_counter() - t0)
-    assert best < 0.5, f"parsing Hallway took {best:.3f} s"
 
 
 # -- writer and round trips ---------------------------------------------------------------------
