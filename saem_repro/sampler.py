@@ -1,0 +1,252 @@
+"""Thin Python API over :mod:`saem_repro.kernels`: the SAEM E-step statistic (eqs. 30-38).
+
+:class:`SaemSampler` validates a model and the variant parameters once and builds the
+sparse sampling tables once; :meth:`SaemSampler.statistic` then validates the policy and
+calls one compiled kernel. Variants (see the paper):
+
+* ``"infinite"`` (eqs. 17-31, 38): ``T ~ a(T) = (1 - delta) delta^T`` and
+  ``w_t = b(t) r_t`` with ``b(t) = (gamma/delta)^t``. The constant ``1 - gamma/delta`` of
+  eq. 20 is dropped because the M-step ``pi ∝ Q`` (eq. 40) is invariant to scaling ``Q``;
+  without it ``delta = gamma`` is the well-defined limit ``b == 1`` (the paper's chain
+  experiment, Section 6).
+* ``"finite"`` (Section 5.1, eqs. 33-34): ``T = H`` and ``b(t) = 1/(H + 1)``.
+* ``"terminal"`` (Section 3, eqs. 15-16): the original model, ``T ~ (1 - gamma) gamma^T``,
+  every visit weighted by the final reward ``r_T`` only.
+
+Rewards are ``model.scaled_rewards()`` (in [0, 1], the likelihood of eq. 5) of the sampled
+transition ``(s_t, u_t, s_{t+1})``.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from saem_repro import kernels
+from saem_repro.models.tabular import TabularModel
+
+VARIANTS = {
+    "infinite": kernels.VARIANT_INFINITE,
+    "finite": kernels.VARIANT_FINITE,
+    "terminal": kernels.VARIANT_TERMINAL,
+}
+
+#: Policy rows must sum to one within this tolerance (they are renormalised exactly).
+POLICY_ROW_ATOL = 1e-6
+
+_UINT64_MAX = 2**64 - 1
+
+
+@dataclass(frozen=True)
+class StatisticResult:
+    """``S`` of eq. 38 (shape ``(n_inputs, n_actions)``), the number of sampled
+    transitions ``env_steps = sum_i (T_i + 1)`` and the number of trajectories ``m``."""
+
+    S: np.ndarray
+    env_steps: int
+    n_trajectories: int
+
+
+class Trajectory(NamedTuple):
+    """One sampled trajectory: policy inputs ``x_t``, actions ``u_t``, rewards ``r_t``
+    (all of length ``T + 1``; ``r_t`` in [0, 1], unweighted)."""
+
+    inputs: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+
+
+def iteration_key(seed: int, iteration: int) -> int:
+    """The uint64 key of SAEM iteration ``iteration`` of a run with seed ``seed``.
+
+    Derived with :class:`numpy.random.SeedSequence` (entropy ``seed``, spawn key
+    ``(iteration,)``), so keys of different iterations and seeds are independent hashes.
+    """
+    for name, value in (("seed", seed), ("iteration", iteration)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
+            raise ValueError(f"{name}: expected a non-negative integer, got {value!r}")
+    ss = np.random.SeedSequence(entropy=int(seed), spawn_key=(int(iteration),))
+    return int(ss.generate_state(1, dtype=np.uint64)[0])
+
+
+def _sparse_rows(name: str, rows: np.ndarray):
+    """``(counts, columns, values)`` of the positive entries of each row (row-major)."""
+    rows = np.asarray(rows, dtype=np.float64)
+    mask = rows > 0.0
+    counts = mask.sum(axis=1)
+    if np.any(counts == 0):
+        raise ValueError(f"{name} row {int(np.flatnonzero(counts == 0)[0])} has no positive entry")
+    return counts, np.nonzero(mask)[1], mask
+
+
+def _alias_csr(blocks):
+    """One alias-table CSR over the rows of all ``(name, matrix, values)`` blocks.
+
+    Only positive entries are stored, so zero-probability outcomes can never be drawn;
+    :func:`saem_repro.kernels.build_alias` normalises each row by its own total.
+    Returns ``(indptr int64, column int32, threshold, alias int64, values float64)``.
+    """
+    counts, cols, probs, vals = [], [], [], []
+    for name, mat, values in blocks:
+        c, j, mask = _sparse_rows(name, mat)
+        counts.append(c)
+        cols.append(j)
+        probs.append(np.asarray(mat, dtype=np.float64)[mask])
+        vals.append(np.zeros(j.size) if values is None else np.asarray(values, dtype=np.float64)[mask])
+    indptr = np.zeros(sum(c.size for c in counts) + 1, dtype=np.int64)
+    np.cumsum(np.concatenate(counts), out=indptr[1:])
+    probs = np.concatenate(probs)
+    threshold, alias = kernels.build_alias(indptr, probs)
+    return (indptr, np.concatenate(cols).astype(np.int32), threshold, alias,
+            np.ascontiguousarray(np.concatenate(vals)))
+
+
+def _positive_int(name: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value <= 0:
+        raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+    return int(value)
+
+
+class SaemSampler:
+    """Sampler of the SAEM statistic for one model and variant (see module docstring).
+
+    ``delta`` (``"infinite"`` only) defaults to ``model.discount`` and must satisfy
+    ``gamma <= delta < 1``; ``delta == gamma`` is the limit ``b(t) == 1``. For the
+    ``"terminal"`` variant the length parameter is ``gamma`` (eq. 8's prior ``p(T)``); for
+    ``"finite"`` it is unused. Either way :attr:`delta` reports the geometric parameter
+    (``gamma`` for ``"finite"``/``"terminal"``); passing another ``delta`` to them is an
+    error. ``horizon`` ``H > 0`` is required for ``"finite"`` and rejected otherwise.
+    """
+
+    def __init__(self, model: TabularModel, *, variant: str = "infinite",
+                 delta: float | None = None, horizon: int | None = None) -> None:
+        if not isinstance(model, TabularModel):
+            raise TypeError(f"model: expected a TabularModel, got {type(model).__name__}")
+        if variant not in VARIANTS:
+            raise ValueError(f"variant: {variant!r} is not one of {', '.join(VARIANTS)}")
+        gamma = float(model.discount)
+        if delta is not None:
+            if isinstance(delta, bool) or not isinstance(delta, numbers.Real) or not math.isfinite(delta):
+                raise ValueError(f"delta: expected a real number, got {delta!r}")
+            delta = float(delta)
+        if variant == "infinite":
+            if delta is None:
+                delta = gamma
+            if not gamma <= delta < 1.0:
+                raise ValueError(
+                    f"delta: {delta!r} must satisfy gamma <= delta < 1 (gamma = {gamma!r}); "
+                    "delta == gamma is the limit b(t) == 1")
+        else:
+            if delta is not None and delta != gamma:
+                raise ValueError(
+                    f"delta: variant {variant!r} does not use delta (its length prior is fixed), "
+                    f"got {delta!r}; leave it None")
+            delta = gamma
+        if variant == "finite":
+            if horizon is None:
+                raise ValueError("horizon: variant 'finite' requires a horizon H > 0")
+            horizon = _positive_int("horizon", horizon)
+        elif horizon is not None:
+            raise ValueError(f"horizon: only variant 'finite' uses a horizon, got {horizon!r} "
+                             f"for variant {variant!r}")
+
+        self.model = model
+        self.variant = variant
+        self.gamma = gamma
+        self.delta = delta
+        self.horizon = horizon
+        self._code = VARIANTS[variant]
+        # Geometric lengths: P(T >= k) = delta^k; the finite variant ignores it.
+        self._log_length = math.log(delta)
+        self._ratio = gamma / delta if variant == "infinite" else 1.0
+        self._horizon = horizon if horizon is not None else 0
+
+        S, A = model.n_states, model.n_actions
+        self.n_inputs = model.n_policy_inputs
+        self.n_actions = A
+        r01 = model.scaled_rewards()
+        blocks = [("start", model.start[None, :], None),
+                  ("P", model.P.reshape(A * S, S), r01.reshape(A * S, S))]
+        if model.is_pomdp:
+            blocks += [("O", model.O.reshape(A * S, model.n_observations), None),
+                       ("initial_observation", model.initial_observation, None)]
+        # Row bases of P[a, s, :], O[a, s', :] and Z0[s, :] in the combined table.
+        self._bases = (1, 1 + A * S, 1 + 2 * A * S)
+        self._tables = _alias_csr(blocks)
+
+    # ----------------------------------------------------------------------------------
+    def _policy_tables(self, policy):
+        """Validated alias tables of the policy rows (positive actions only)."""
+        pi = np.asarray(policy, dtype=np.float64)
+        want = (self.n_inputs, self.n_actions)
+        if pi.shape != want:
+            raise ValueError(f"policy: expected shape {want} (n_policy_inputs, n_actions), got {pi.shape}")
+        if not np.all(np.isfinite(pi)):
+            idx = tuple(int(i) for i in np.argwhere(~np.isfinite(pi))[0])
+            raise ValueError(f"policy{list(idx)}: value is not finite")
+        if np.any(pi < 0.0):
+            idx = tuple(int(i) for i in np.argwhere(pi < 0.0)[0])
+            raise ValueError(f"policy{list(idx)} = {pi[idx]!r} is negative")
+        totals = pi.sum(axis=1)
+        bad = np.flatnonzero(np.abs(totals - 1.0) > POLICY_ROW_ATOL)
+        if bad.size:
+            raise ValueError(f"policy row {int(bad[0])} sums to {totals[bad[0]]:.10g}, not 1 "
+                             f"(tolerance {POLICY_ROW_ATOL:g})")
+        return _alias_csr([("policy", pi, None)])[:4]
+
+    @staticmethod
+    def _key(key) -> np.uint64:
+        if isinstance(key, bool) or not isinstance(key, numbers.Integral) or not 0 <= key <= _UINT64_MAX:
+            raise ValueError(f"key: expected an integer in [0, 2**64), got {key!r}")
+        return np.uint64(key)
+
+    # ----------------------------------------------------------------------------------
+    def statistic(self, policy, m: int, key: int) -> StatisticResult:
+        """Sample ``m`` trajectories with ``policy`` and return ``S`` of eq. 38.
+
+        ``S[x, u] = (1/m) sum_i 1/(T_i+1) sum_t w_it c_it^{xu}`` for ``"infinite"`` and
+        ``"finite"`` (eqs. 31/33 with eq. 36), ``(1/m) sum_i r_{i,T_i} c^{xu}(xi_i)`` for
+        ``"terminal"`` (eq. 16). A pure function of ``(policy, m, key)``.
+        """
+        pol = self._policy_tables(policy)
+        m = _positive_int("m", m)
+        S, steps = kernels.statistic_kernel(
+            self._key(key), m, self._code, self._log_length, self._ratio, self._horizon,
+            self.model.n_states, self.n_inputs, self.n_actions, self.model.is_pomdp,
+            *self._bases, *self._tables, *pol)
+        return StatisticResult(S=S.reshape(self.n_inputs, self.n_actions),
+                               env_steps=int(steps), n_trajectories=m)
+
+    def sample_trajectories(self, policy, m: int, key: int) -> list[Trajectory]:
+        """The ``m`` trajectories that :meth:`statistic` uses for the same arguments."""
+        pol = self._policy_tables(policy)
+        m = _positive_int("m", m)
+        k = self._key(key)
+        lengths = kernels.lengths_kernel(k, m, self._code, self._log_length, self._horizon)
+        offsets = np.zeros(m + 1, dtype=np.int64)
+        np.cumsum(lengths + 1, out=offsets[1:])
+        xu, r = kernels.trajectories_kernel(
+            k, m, self._code, self._log_length, self._horizon, offsets,
+            self.model.n_states, self.n_actions, self.model.is_pomdp, *self._bases,
+            *self._tables, *pol)
+        xu = xu.astype(np.int64)
+        inputs, actions = np.divmod(xu, self.n_actions)
+        return [Trajectory(inputs[a:b], actions[a:b], r[a:b])
+                for a, b in zip(offsets[:-1], offsets[1:])]
+
+    def uniforms_used(self, env_steps: int, n_trajectories: int) -> int:
+        """Number of uniform draws a call with these totals consumed (kernels docstring)."""
+        per_traj = (0 if self._code == kernels.VARIANT_FINITE else 1) + 1
+        per_step = 2
+        if self.model.is_pomdp:
+            # o_0 per trajectory, o_{t+1} per step except the last one.
+            return n_trajectories * (per_traj + 1) + env_steps * (per_step + 1) - n_trajectories
+        return n_trajectories * per_traj + env_steps * per_step
+
+    def __repr__(self) -> str:
+        extra = f", horizon={self.horizon}" if self.variant == "finite" else f", delta={self.delta}"
+        return f"SaemSampler({self.model.name!r}, variant={self.variant!r}{extra})"
