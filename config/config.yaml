@@ -9,7 +9,7 @@ envs:
   chain:
     # delta equal to gamma (0.99): the paper's chain setting, constant b(t).
     delta: gamma
-    iterations: 100
+    iterations: 1000  # alpha = 1 needs several hundred iterations on the chain (paper_notes.md)
     ms: [10, 50, 100, 1000]
   hallway:
     delta: 0.99

@@ -55,7 +55,7 @@ def _build_parser() -> _Parser:
     run.add_argument("--m", type=_positive_int, required=True, help="trajectories per iteration")
     run.add_argument("--seed", type=_nonnegative_int, default=0)
     run.add_argument("--iterations", type=_nonnegative_int, default=None,
-                     help="SAEM iterations (default: 100 for chain, 200 otherwise)")
+                     help="SAEM iterations (default: 1000 for chain, 200 otherwise)")
     run.add_argument("--delta", type=float, default=None,
                      help="length prior parameter, gamma <= delta < 1 (default: gamma for chain, 0.99 otherwise)")
     run.add_argument("--schedule", default=None, help="step sizes: constant:c | power:p | burnin:K,power:p")
@@ -76,7 +76,7 @@ def _build_parser() -> _Parser:
 
 
 #: Defaults per built-in environment: the paper's Section 6 settings.
-ENV_DEFAULTS = {"chain": {"delta": None, "iterations": 100}, "hallway": {"delta": 0.99, "iterations": 200}}
+ENV_DEFAULTS = {"chain": {"delta": None, "iterations": 1000}, "hallway": {"delta": 0.99, "iterations": 200}}
 FILE_DEFAULTS = {"delta": 0.99, "iterations": 200}
 
 
