@@ -3,6 +3,8 @@
 
 rule aggregate:
     """Concatenate the runs; learning curves (mean, std, min, max over seeds) and final values."""
+    conda:
+        "../envs/saem-repro.yaml"
     input:
         runs=run_targets(config),
     output:

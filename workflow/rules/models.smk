@@ -3,8 +3,12 @@
 
 rule hallway_model:
     """The Hallway POMDP generated from its map, written with the project's .pomdp writer."""
+    conda:
+        "../envs/saem-repro.yaml"
     output:
         "data/hallway.pomdp",
+    params:
+        python=PYTHON,
     log:
         "logs/hallway_model.log",
     threads: 1
@@ -12,13 +16,17 @@ rule hallway_model:
         mem_mb=500,
         runtime=5,
     shell:
-        "{PYTHON} -m saem_repro hallway-model --out {output} > {log} 2>&1"
+        "{params.python} -m saem_repro hallway-model --out {output} > {log} 2>&1"
 
 
 rule warm_jit:
     """Compile every Numba kernel once into the on-disk cache before the runs fan out."""
+    conda:
+        "../envs/saem-repro.yaml"
     output:
         "results/jit/compile.tsv",
+    params:
+        python=PYTHON,
     log:
         "logs/warm_jit.log",
     threads: 1
@@ -26,4 +34,4 @@ rule warm_jit:
         mem_mb=1000,
         runtime=10,
     shell:
-        "{PYTHON} -m saem_repro warm-jit --out {output} > {log} 2>&1"
+        "{params.python} -m saem_repro warm-jit --out {output} > {log} 2>&1"

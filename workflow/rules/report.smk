@@ -3,6 +3,8 @@
 
 rule figures:
     """Fig. 1, Fig. 2 and the sample-size figures (PDF + PNG, one style file)."""
+    conda:
+        "../envs/saem-repro.yaml"
     input:
         runs="results/runs_all.parquet",
         curves="results/curves.csv",
@@ -23,6 +25,8 @@ rule figures:
 
 rule theorem1:
     """Theorem 1 check: exact and Monte Carlo mixture likelihood vs exact value."""
+    conda:
+        "../envs/saem-repro.yaml"
     input:
         model=["data/hallway.pomdp"] if "hallway" in config["envs"] else [],
         policies=[
@@ -50,6 +54,8 @@ rule theorem1:
 
 rule summary:
     """Each claim of Section 6 with our measured figure and a verdict."""
+    conda:
+        "../envs/saem-repro.yaml"
     input:
         runs="results/runs_all.parquet",
         final="results/final.csv",

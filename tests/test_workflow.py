@@ -1,0 +1,249 @@
+"""The Snakemake workflow end to end, in temporary copies of the repository's workflow.
+
+* the quick configuration's DAG produces every target of ``rule all`` with sane content;
+* bad configurations stop at start-up with a message naming the key and write nothing;
+* a run killed midway resumes with ``snakemake --cores 2`` without redoing finished jobs
+  and ends with exactly the results of an uninterrupted run;
+* ``snakemake --lint`` has nothing to say.
+
+Each ``snakemake`` call is a subprocess of this interpreter (``python -m snakemake``), so
+the package under test is the one installed in this environment.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+WORKFLOW_FILES = ["Snakefile", "config", "workflow", "profiles"]
+QUICK = "config/quick.yaml"
+
+pytestmark = pytest.mark.slow
+
+
+def _copy_workflow(dest: Path) -> Path:
+    for name in WORKFLOW_FILES:
+        src = REPO / name
+        if src.is_dir():
+            shutil.copytree(src, dest / name, ignore=shutil.ignore_patterns(".snakemake", "__pycache__"))
+        else:
+            shutil.copy2(src, dest / name)
+    return dest
+
+
+def _snakemake(workdir: Path, *args: str, timeout: float = 300, **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "snakemake", *args], cwd=workdir, capture_output=True,
+                          text=True, timeout=timeout, **kwargs)
+
+
+def _targets(workdir: Path, config: dict) -> list[Path]:
+    from saem_repro.workflow_config import run_targets
+
+    figures = ["fig1_chain", "fig2_hallway", "sample_size_chain", "sample_size_hallway"]
+    files = ["data/hallway.pomdp", "results/curves.csv", "results/final.csv", "results/theorem1.csv",
+             "results/theorem1.md", "results/theorem1.tex", "results/summary.md"]
+    files += [f"figures/{f}.{ext}" for f in figures for ext in ("pdf", "png")]
+    files += run_targets(config) + run_targets(config, ".policy.csv")
+    return [workdir / f for f in files]
+
+
+def _quick_config() -> dict:
+    return yaml.safe_load((REPO / QUICK).read_text())
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    """The quick DAG, run once for the module."""
+    workdir = _copy_workflow(tmp_path_factory.mktemp("quick"))
+    t0 = time.perf_counter()
+    proc = _snakemake(workdir, "--cores", "2", "--configfile", QUICK)
+    elapsed = time.perf_counter() - t0
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    return workdir, elapsed
+
+
+def test_quick_dag_produces_every_target(quick_run):
+    workdir, elapsed = quick_run
+    missing = [str(p.relative_to(workdir)) for p in _targets(workdir, _quick_config()) if not p.is_file()]
+    assert not missing
+    empty = [str(p.relative_to(workdir)) for p in _targets(workdir, _quick_config()) if p.stat().st_size == 0]
+    assert not empty
+    # Every PNG really is one, every PDF really is one.
+    for png in (workdir / "figures").glob("*.png"):
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
+    for pdf in (workdir / "figures").glob("*.pdf"):
+        assert pdf.read_bytes()[:5] == b"%PDF-", pdf
+    # Nothing left behind by the atomic writers.
+    assert not list(workdir.rglob(".*.tmp")) and not [p for p in workdir.rglob(".*") if p.is_file()
+                                                        and p.name.startswith((".curves", ".final", ".seed"))]
+    print(f"quick workflow: {elapsed:.1f} s")
+
+
+def test_quick_curves_and_final_are_consistent_with_the_runs(quick_run):
+    workdir, _ = quick_run
+    config = _quick_config()
+    curves = pd.read_csv(workdir / "results/curves.csv")
+    assert list(curves.columns[:8]) == ["env", "m", "iteration", "mean", "std", "min", "max", "n"]
+    runs = pd.concat(pd.read_parquet(workdir / p) for p in
+                     __import__("saem_repro.workflow_config", fromlist=["run_targets"]).run_targets(config))
+    for env, spec in config["envs"].items():
+        for m in spec["ms"]:
+            sub = runs[(runs["env"] == env) & (runs["m"] == m)]
+            assert sub["seed"].nunique() == len(config["seeds"])
+            last = sub[sub["iteration"] == spec["iterations"]]["value"]
+            row = curves[(curves["env"] == env) & (curves["m"] == m) & (curves["iteration"] == spec["iterations"])]
+            assert len(row) == 1
+            assert row["n"].iloc[0] == len(config["seeds"])
+            assert math.isclose(row["mean"].iloc[0], last.mean(), rel_tol=1e-12)
+            assert math.isclose(row["min"].iloc[0], last.min(), rel_tol=1e-12)
+    final = pd.read_csv(workdir / "results/final.csv")
+    assert set(zip(final["env"], final["m"])) == {(e, m) for e, s in config["envs"].items() for m in s["ms"]}
+
+
+def test_quick_theorem1_table_shows_the_identity(quick_run):
+    workdir, _ = quick_run
+    table = pd.read_csv(workdir / "results/theorem1.csv")
+    assert set(table["env"]) == {"chain", "hallway"}
+    # Theorem 1: p(R=1) / V = 1 - gamma/delta, to ~1e-10 (the truncation bound is far below).
+    assert (table["ratio_error"].abs() < 1e-10).all()
+    md = (workdir / "results/theorem1.md").read_text()
+    assert "|" in md and "chain" in md and "hallway" in md
+    assert "\\begin{tabular}" in (workdir / "results/theorem1.tex").read_text()
+
+
+def test_quick_summary_has_a_verdict_for_each_claim(quick_run):
+    workdir, _ = quick_run
+    text = (workdir / "results/summary.md").read_text()
+    for needle in ("m = 50", "m = 10", "m = 1000", "m = 100"):
+        assert needle in text
+    assert text.count("|") > 20
+
+
+# --------------------------------------------------------------------------------------
+# Configuration errors: fail at start-up, name the key, write nothing.
+# --------------------------------------------------------------------------------------
+def _bad(config: dict, path: list, value):
+    node = config
+    for key in path[:-1]:
+        node = node[key]
+    if value is _DELETE:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+    return config
+
+
+_DELETE = object()
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "needle"),
+    [
+        (["envs", "pendulum"], {"delta": 0.99, "iterations": 5, "ms": [10]}, "pendulum"),
+        (["envs", "hallway", "delta"], 0.9, "envs.hallway.delta"),
+        (["envs", "hallway", "delta"], "gamma", "envs.hallway.delta"),
+        (["envs", "chain", "delta"], 1.0, "delta"),
+        (["envs", "chain", "ms"], [10, 0], "ms"),
+        (["seeds"], [], "seeds"),
+        (["saem", "schedule"], "linear:2", "schedule"),
+        (["figures", "fig1_m"], 7, "figures.fig1_m"),
+        (["iterations"], 5, "iterations"),
+    ],
+    ids=["unknown-env", "delta-below-gamma", "gamma-limit-not-chain", "delta-one", "m-zero", "no-seeds",
+         "bad-schedule", "figure-m-not-run", "unknown-key"],
+)
+def test_bad_config_fails_at_start_naming_the_key(tmp_path, path, value, needle):
+    workdir = _copy_workflow(tmp_path)
+    config = _bad(_quick_config(), path, value)
+    (workdir / "bad.yaml").write_text(yaml.safe_dump(config))
+    proc = _snakemake(workdir, "--cores", "1", "--configfile", "bad.yaml", timeout=120)
+    assert proc.returncode != 0
+    assert needle in proc.stderr
+    assert not (workdir / "results").exists() and not (workdir / "data").exists()
+
+
+# --------------------------------------------------------------------------------------
+# Kill and resume.
+# --------------------------------------------------------------------------------------
+def _comparable(frame: pd.DataFrame) -> pd.DataFrame:
+    # Wall time is the one column that legitimately differs between two executions.
+    return frame.drop(columns=[c for c in frame.columns if "wall" in c or "time" in c])
+
+
+@pytest.mark.parametrize("how", ["sigterm", "sigkill"])
+def test_killed_run_resumes_without_redoing_finished_jobs(tmp_path, quick_run, how):
+    """``kill`` (SIGTERM) lets Snakemake clean up; SIGKILL of the whole process group is a
+    power cut that leaves Snakemake's lock behind, removed by ``snakemake --unlock``
+    (README). Either way the re-run completes, redoes no finished job and reproduces the
+    uninterrupted results exactly."""
+    reference_dir, _ = quick_run
+    workdir = _copy_workflow(tmp_path)
+    config = _quick_config()
+    runs = [workdir / p for p in __import__("saem_repro.workflow_config", fromlist=["x"]).run_targets(config)]
+    proc = subprocess.Popen([sys.executable, "-m", "snakemake", "--cores", "2", "--configfile", QUICK],
+                            cwd=workdir, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while sum(p.exists() for p in runs) < 4:
+            assert proc.poll() is None, "workflow ended before it could be interrupted"
+            assert time.monotonic() < deadline, "no run finished in time"
+            time.sleep(0.05)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            if how == "sigterm":
+                proc.send_signal(signal.SIGTERM)
+            else:
+                os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=120)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)  # no stray job may keep writing
+    time.sleep(0.5)
+    finished = {p: p.stat().st_mtime_ns for p in runs if p.exists()}
+    assert 4 <= len(finished) < len(runs), "the kill should land midway through the runs"
+    # Every file present after the kill is complete (atomic writes): it reads back.
+    for p in finished:
+        pd.read_parquet(p)
+
+    if how == "sigkill":
+        unlock = _snakemake(workdir, "--unlock", "--configfile", QUICK)
+        assert unlock.returncode == 0, unlock.stderr[-2000:]
+    resumed = _snakemake(workdir, "--cores", "2", "--configfile", QUICK)
+    assert resumed.returncode == 0, resumed.stderr[-4000:]
+    redone = [str(p.relative_to(workdir)) for p, mtime in finished.items() if p.stat().st_mtime_ns != mtime]
+    if how == "sigterm":
+        assert not redone
+    else:
+        # After a power cut Snakemake cannot know whether the (at most --cores = 2) jobs in
+        # flight completed, so it re-runs them (rerun-incomplete); nothing else is redone.
+        assert len(redone) <= 2, redone
+    for name in ("curves.csv", "final.csv"):
+        got = _comparable(pd.read_csv(workdir / "results" / name))
+        want = _comparable(pd.read_csv(reference_dir / "results" / name))
+        pd.testing.assert_frame_equal(got, want, check_exact=True)
+    for p in runs:
+        rel = p.relative_to(workdir)
+        pd.testing.assert_frame_equal(_comparable(pd.read_parquet(p)),
+                                      _comparable(pd.read_parquet(reference_dir / rel)), check_exact=True)
+    # A further invocation finds nothing to do.
+    again = _snakemake(workdir, "--cores", "2", "--configfile", QUICK, "-n")
+    assert again.returncode == 0
+    assert "Nothing to be done" in again.stdout + again.stderr
+
+
+def test_lint_is_clean(tmp_path):
+    workdir = _copy_workflow(tmp_path)
+    proc = _snakemake(workdir, "--lint", "--configfile", QUICK, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
