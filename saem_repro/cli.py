@@ -4,6 +4,7 @@ Sub-commands:
 
 * ``run`` -- one SAEM run, written as a tidy table (parquet or csv by suffix).
 * ``hallway-model`` -- write the generated Hallway POMDP as a ``.pomdp`` file.
+* ``warm-jit`` -- compile (or load from the on-disk cache) every Numba kernel; report times.
 
 Bad arguments give one line on stderr, exit code 2 and no output file.
 """

@@ -221,6 +221,65 @@ def fill_trajectory(T, ratio, n_states, n_actions, is_pomdp, p_base, o_base, z_b
     return s0, s1, s2, s3
 
 
+@njit(cache=True)
+def statistic_block(b, n_blocks, key, m, variant, log_length_param, ratio, horizon,
+                    n_states, n_actions, is_pomdp, p_base, o_base, z_base,
+                    tab_ptr, tab_idx, tab_thr, tab_alias, tab_rew,
+                    pol_ptr, pol_idx, pol_thr, pol_alias, block_acc):
+    """Trajectories of block ``b`` (in index order) into ``block_acc``; returns their steps.
+
+    One buffer per block, grown by doubling: no allocation per trajectory.
+    """
+    lo = (b * m) // n_blocks
+    hi = ((b + 1) * m) // n_blocks
+    cap = 256
+    xu = np.empty(cap, dtype=np.int32)
+    w = np.empty(cap, dtype=np.float64)
+    n_steps = 0
+    for i in range(lo, hi):
+        s0, s1, s2, s3 = trajectory_seed(key, i)
+        T, s0, s1, s2, s3 = trajectory_length(variant, log_length_param, horizon, s0, s1, s2, s3)
+        if T + 1 > cap:
+            # Geometric lengths have a long tail; growing by doubling keeps this rare.
+            cap = max(2 * cap, T + 1)
+            xu = np.empty(cap, dtype=np.int32)
+            w = np.empty(cap, dtype=np.float64)
+        s0, s1, s2, s3 = fill_trajectory(
+            T, ratio, n_states, n_actions, is_pomdp, p_base, o_base, z_base,
+            tab_ptr, tab_idx, tab_thr, tab_alias, tab_rew,
+            pol_ptr, pol_idx, pol_thr, pol_alias, xu, w, 0, s0, s1, s2, s3)
+        n_steps += T + 1
+        if variant == VARIANT_TERMINAL:
+            # Eqs. 15-16: the terminal reward weights every visit of the trajectory.
+            r_last = w[T]
+            for t in range(T + 1):
+                block_acc[xu[t]] += r_last
+        else:
+            # Reverse-cumulative form of sum_t w_t c_t^{xu}: visit s gets G_s.
+            inv_len = 1.0 / (T + 1)
+            g = 0.0
+            for t in range(T, -1, -1):
+                g += w[t]
+                block_acc[xu[t]] += g * inv_len
+    return n_steps
+
+
+@njit(cache=True)
+def reduce_blocks(acc, steps, m):
+    """Sum the block accumulators in block order and divide by ``m`` (fixed rounding)."""
+    n_blocks, n_xu = acc.shape
+    out = np.zeros(n_xu)
+    total_steps = 0
+    for b in range(n_blocks):
+        total_steps += steps[b]
+        for j in range(n_xu):
+            out[j] += acc[b, j]
+    inv_m = 1.0 / m
+    for j in range(n_xu):
+        out[j] *= inv_m
+    return out, total_steps
+
+
 @njit(parallel=True, cache=True)
 def statistic_kernel(key, m, variant, log_length_param, ratio, horizon,
                      n_states, n_inputs, n_actions, is_pomdp, p_base, o_base, z_base,
@@ -232,54 +291,36 @@ def statistic_kernel(key, m, variant, log_length_param, ratio, horizon,
     ``sum_i (T_i + 1)``. Blocks run in parallel; within a block, trajectories run in index
     order into the block's accumulator, and accumulators are summed in block order.
     """
-    n_xu = n_inputs * n_actions
     n_blocks = min(N_BLOCKS, m)
-    acc = np.zeros((n_blocks, n_xu))
+    acc = np.zeros((n_blocks, n_inputs * n_actions))
     steps = np.zeros(n_blocks, dtype=np.int64)
     for b in prange(n_blocks):
-        lo = (b * m) // n_blocks
-        hi = ((b + 1) * m) // n_blocks
-        cap = 256
-        xu = np.empty(cap, dtype=np.int32)
-        w = np.empty(cap, dtype=np.float64)
-        block_acc = acc[b]
-        n_steps = 0
-        for i in range(lo, hi):
-            s0, s1, s2, s3 = trajectory_seed(key, i)
-            T, s0, s1, s2, s3 = trajectory_length(variant, log_length_param, horizon, s0, s1, s2, s3)
-            if T + 1 > cap:
-                # Geometric lengths have a long tail; growing by doubling keeps this rare.
-                cap = max(2 * cap, T + 1)
-                xu = np.empty(cap, dtype=np.int32)
-                w = np.empty(cap, dtype=np.float64)
-            s0, s1, s2, s3 = fill_trajectory(
-                T, ratio, n_states, n_actions, is_pomdp, p_base, o_base, z_base,
-                tab_ptr, tab_idx, tab_thr, tab_alias, tab_rew,
-                pol_ptr, pol_idx, pol_thr, pol_alias, xu, w, 0, s0, s1, s2, s3)
-            n_steps += T + 1
-            if variant == VARIANT_TERMINAL:
-                # Eqs. 15-16: the terminal reward weights every visit of the trajectory.
-                r_last = w[T]
-                for t in range(T + 1):
-                    block_acc[xu[t]] += r_last
-            else:
-                # Reverse-cumulative form of sum_t w_t c_t^{xu}: visit s gets G_s.
-                inv_len = 1.0 / (T + 1)
-                g = 0.0
-                for t in range(T, -1, -1):
-                    g += w[t]
-                    block_acc[xu[t]] += g * inv_len
-        steps[b] = n_steps
-    out = np.zeros(n_xu)
-    total_steps = 0
+        steps[b] = statistic_block(
+            b, n_blocks, key, m, variant, log_length_param, ratio, horizon,
+            n_states, n_actions, is_pomdp, p_base, o_base, z_base,
+            tab_ptr, tab_idx, tab_thr, tab_alias, tab_rew,
+            pol_ptr, pol_idx, pol_thr, pol_alias, acc[b])
+    return reduce_blocks(acc, steps, m)
+
+
+@njit(cache=True)
+def statistic_kernel_serial(key, m, variant, log_length_param, ratio, horizon,
+                            n_states, n_inputs, n_actions, is_pomdp, p_base, o_base, z_base,
+                            tab_ptr, tab_idx, tab_thr, tab_alias, tab_rew,
+                            pol_ptr, pol_idx, pol_thr, pol_alias):
+    """:func:`statistic_kernel` on the calling thread: the same blocks in the same order,
+    hence bit-identical output, without the thread pool's start-up cost (which dominates
+    for small ``m``: a few hundred microseconds, tens of milliseconds on a loaded machine)."""
+    n_blocks = min(N_BLOCKS, m)
+    acc = np.zeros((n_blocks, n_inputs * n_actions))
+    steps = np.zeros(n_blocks, dtype=np.int64)
     for b in range(n_blocks):
-        total_steps += steps[b]
-        for j in range(n_xu):
-            out[j] += acc[b, j]
-    inv_m = 1.0 / m
-    for j in range(n_xu):
-        out[j] *= inv_m
-    return out, total_steps
+        steps[b] = statistic_block(
+            b, n_blocks, key, m, variant, log_length_param, ratio, horizon,
+            n_states, n_actions, is_pomdp, p_base, o_base, z_base,
+            tab_ptr, tab_idx, tab_thr, tab_alias, tab_rew,
+            pol_ptr, pol_idx, pol_thr, pol_alias, acc[b])
+    return reduce_blocks(acc, steps, m)
 
 
 @njit(cache=True)

@@ -26,6 +26,7 @@ import time
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from saem_repro import kernels
@@ -41,6 +42,11 @@ VARIANTS = {
 POLICY_ROW_ATOL = 1e-6
 
 _UINT64_MAX = 2**64 - 1
+
+#: Below this expected number of sampled steps per call the statistic runs on the calling
+#: thread: waking the thread pool costs more than it saves. Serial and parallel kernels
+#: process the same blocks in the same order, so the choice never changes the result.
+PARALLEL_MIN_STEPS = 20_000
 
 
 @dataclass(frozen=True)
@@ -207,16 +213,25 @@ class SaemSampler:
         return np.uint64(key)
 
     # ----------------------------------------------------------------------------------
-    def statistic(self, policy, m: int, key: int) -> StatisticResult:
+    def statistic(self, policy, m: int, key: int, *, parallel: bool | None = None) -> StatisticResult:
         """Sample ``m`` trajectories with ``policy`` and return ``S`` of eq. 38.
 
         ``S[x, u] = (1/m) sum_i 1/(T_i+1) sum_t w_it c_it^{xu}`` for ``"infinite"`` and
         ``"finite"`` (eqs. 31/33 with eq. 36), ``(1/m) sum_i r_{i,T_i} c^{xu}(xi_i)`` for
         ``"terminal"`` (eq. 16). A pure function of ``(policy, m, key)``.
+
+        ``parallel`` picks the multi-threaded kernel (True), the calling thread (False) or,
+        by default, threads when the call is large enough (:data:`PARALLEL_MIN_STEPS`) and
+        Numba has more than one thread. The result is bit-identical either way.
         """
         pol = self._policy_tables(policy)
         m = _positive_int("m", m)
-        S, steps = kernels.statistic_kernel(
+        # Threads only pay off once a call carries enough work (see PARALLEL_MIN_STEPS).
+        expected_steps = m * (self.horizon + 1 if self.variant == "finite" else 1.0 / (1.0 - self.delta))
+        if parallel is None:
+            parallel = expected_steps >= PARALLEL_MIN_STEPS and numba.get_num_threads() > 1
+        kernel = kernels.statistic_kernel if parallel else kernels.statistic_kernel_serial
+        S, steps = kernel(
             self._key(key), m, self._code, self._log_length, self._ratio, self._horizon,
             self.model.n_states, self.n_inputs, self.n_actions, self.model.is_pomdp,
             *self._bases, *self._tables, *pol)
@@ -319,8 +334,10 @@ def warm_jit():
         policy = model.uniform_policy()
         settings = {"infinite": {"delta": delta}, "finite": {"horizon": 5}, "terminal": {}}
         for variant, kwargs in settings.items():
-            timed("statistic", model.name, variant,
-                  lambda: SaemSampler(model, variant=variant, **kwargs).statistic(policy, 8, 1))
+            for parallel in (False, True):
+                timed("statistic_parallel" if parallel else "statistic", model.name, variant,
+                      lambda: SaemSampler(model, variant=variant, **kwargs).statistic(
+                          policy, 8, 1, parallel=parallel))
         sampler = SaemSampler(model, delta=delta)
         timed("sample_trajectories", model.name, "infinite",
               lambda: sampler.sample_trajectories(policy, 8, 1))

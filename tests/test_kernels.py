@@ -625,4 +625,20 @@ def test_warm_jit_cli_prints_the_table(capsys):
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].split("\t") == ["kernel", "model", "variant", "seconds", "cache_hits",
                                     "cache_misses", "source"]
-    assert len(lines) == 12
+    assert len(lines) == 1 + 17  # header + one row per (kernel, model, variant) of warm_jit
+
+
+@pytest.mark.parametrize("env", ["chain", "hallway"])
+def test_serial_and_parallel_kernels_are_bit_identical(env):
+    """The size-based choice between the two kernels can never change a result."""
+    from saem_repro.models import chain as make_chain
+    from saem_repro.models.hallway import hallway as make_hallway
+
+    model = make_chain() if env == "chain" else make_hallway()
+    sampler = SaemSampler(model, delta=None if env == "chain" else 0.99)
+    rng = np.random.default_rng(5)
+    policy = rng.dirichlet(np.ones(model.n_actions), size=model.n_policy_inputs)
+    for m in (1, 7, 64, 65, 3000):
+        a = sampler.statistic(policy, m, 99, parallel=False)
+        b = sampler.statistic(policy, m, 99, parallel=True)
+        assert a.S.tobytes() == b.S.tobytes() and a.env_steps == b.env_steps
