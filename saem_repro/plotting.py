@@ -156,7 +156,7 @@ def plot_fig1_chain(curves: pd.DataFrame, v_star: float, m: int = 50, *,
         ax = fig.add_subplot()
         band = ax.fill_between(k, mean - std, mean + std, color=_BLUE, alpha=0.25, linewidth=0,
                                label="± 1 std")
-        (line,) = ax.plot(k, mean, color=_BLUE, marker="o", markersize=2.5,
+        (line,) = ax.plot(k, mean, color=_BLUE, marker="o", markersize=2.5, markevery=max(1, len(k) // 50),
                           label=f"SAEM, m = {m} (mean of {n} {_runs_word(n)})")
         optimum = ax.axhline(v_star, color="black", linestyle="--", linewidth=1.0,
                              label=f"optimal value $V^*(1)$ = {v_star:.2f}")

@@ -112,6 +112,40 @@ def test_quick_curves_and_final_are_consistent_with_the_runs(quick_run):
     assert set(zip(final["env"], final["m"])) == {(e, m) for e, s in config["envs"].items() for m in s["ms"]}
 
 
+#: The quick configuration's learning curves, committed. Regenerate after an intended
+#: change of the numerics (and say so in the commit message):
+#:     snakemake --cores 2 --configfile config/quick.yaml
+#:     cp results/curves.csv tests/data/quick_curves.csv
+QUICK_CURVES = REPO / "tests" / "data" / "quick_curves.csv"
+#: Relative tolerance of the curve values. The policies are bit-for-bit functions of the
+#: seeds (Numba kernels with a fixed summation order), so on one machine the file is
+#: reproduced exactly (as it is in CI). The *values* come from an exact linear solve whose
+#: last bits depend on the BLAS/LAPACK kernels a CPU selects; 1e-9 absorbs that and nothing
+#: else: any change of the sampled trajectories changes the policies, and with them the
+#: values, by orders of magnitude more.
+CURVES_RTOL = 1e-9
+
+
+def test_quick_curves_match_the_committed_reference(quick_run):
+    workdir, _ = quick_run
+    got = pd.read_csv(workdir / "results/curves.csv")
+    want = pd.read_csv(QUICK_CURVES)
+    key = ["env", "m", "iteration", "n"]
+    pd.testing.assert_frame_equal(got[key], want[key], check_exact=True)
+    pd.testing.assert_frame_equal(got.drop(columns=key), want.drop(columns=key),
+                                  check_exact=False, rtol=CURVES_RTOL, atol=0.0)
+
+
+def test_curve_comparison_detects_a_small_change(quick_run):
+    """The comparison above has teeth: a 1e-6 relative change of one value fails it."""
+    workdir, _ = quick_run
+    want = pd.read_csv(QUICK_CURVES)
+    got = want.copy()
+    got.loc[len(got) // 2, "mean"] *= 1 + 1e-6
+    with pytest.raises(AssertionError):
+        pd.testing.assert_frame_equal(got, want, check_exact=False, rtol=CURVES_RTOL, atol=0.0)
+
+
 def test_quick_theorem1_table_shows_the_identity(quick_run):
     workdir, _ = quick_run
     table = pd.read_csv(workdir / "results/theorem1.csv")
