@@ -30,8 +30,6 @@ from saem_repro.aggregate import learning_curves
 from saem_repro.evaluation import optimal_mdp, policy_value
 from saem_repro.io import atomic_path
 from saem_repro.models import chain
-# Imported from the submodule: ``saem_repro.models.load_env("hallway")`` fails on its second
-# call in a process (the submodule import shadows the package's ``hallway`` function).
 from saem_repro.models.hallway import hallway
 
 MODELS = {"chain": chain, "hallway": hallway}

@@ -73,3 +73,11 @@ def test_console_entry_point_exit_code(tmp_path):
                            "--out", str(tmp_path / "x.parquet")], capture_output=True, text=True)
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_load_env_builds_hallway_on_every_call():
+    """Regression: the ``hallway`` submodule once shadowed the ``hallway()`` function."""
+    from saem_repro.models import load_env
+
+    first, second = load_env("hallway"), load_env("hallway")
+    assert first.n_states == second.n_states == 60

@@ -74,8 +74,6 @@ def chain_as_pomdp():
 
 @pytest.fixture(scope="module")
 def hallway():
-    # Built directly: load_env("hallway") fails on its second call in a process while
-    # saem_repro.models.hallway (the submodule) shadows the package-level hallway().
     return build_hallway()
 
 

@@ -58,8 +58,6 @@ def random_policy(model, seed):
 
 @pytest.fixture(scope="module")
 def hallway():
-    # Built directly: load_env("hallway") fails on its second call in a process while
-    # saem_repro.models.hallway (the submodule) shadows the package-level hallway().
     return build_hallway()
 
 
