@@ -11,10 +11,10 @@ min_version("8.0")
 configfile: "config/config.yaml"
 
 
-validate(config, "config/schema.yaml")
+from saem_repro.workflow_config import check_config, check_schema, run_targets
 
-from saem_repro.workflow_config import check_config, run_targets
-
+check_schema(config, "config/schema.yaml")  # one-line message naming the key
+validate(config, "config/schema.yaml")  # the same schema; also fills in its defaults
 check_config(config)
 
 PYTHON = sys.executable

@@ -17,6 +17,25 @@ class ConfigError(ValueError):
     """The workflow configuration is inconsistent; the message names the key."""
 
 
+def check_schema(config: dict, schema_path) -> None:
+    """Validate ``config`` against the JSON schema; raise :class:`ConfigError` naming the key.
+
+    Snakemake's ``validate`` (which the Snakefile calls next, and which fills in the
+    schema's defaults) reports the same problems, but as a multi-line dump of the schema;
+    this gives the single most relevant error as one line.
+    """
+    import jsonschema
+    import yaml
+
+    with open(schema_path, encoding="utf-8") as fh:
+        schema = yaml.safe_load(fh)
+    validator = jsonschema.Draft202012Validator(schema)
+    error = jsonschema.exceptions.best_match(validator.iter_errors(config))
+    if error is not None:
+        key = ".".join(str(p) for p in error.absolute_path) or "(top level)"
+        raise ConfigError(f"config key '{key}': {error.message}")
+
+
 def resolve_delta(env: str, delta: Any) -> float:
     """``delta`` as a number: the string ``'gamma'`` means the ``delta = gamma`` limit."""
     return ENV_DISCOUNT[env] if delta == "gamma" else float(delta)
