@@ -17,19 +17,17 @@ printing rule implies, everything else at 1e-6.
 from __future__ import annotations
 
 from itertools import product
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import shared_file
 from saem_repro.models.hallway import (
     ACTION_NAMES, CELLS, GOAL_CELL, GOAL_OBSERVATION, GOAL_STATES, HALLWAY_MAP,
     LANDMARK_STATES, N_WALL_OBSERVATIONS, P_OPEN_SEEN, P_WALL_SEEN, STATE_COL,
     STATE_HEADING, STATE_ROW, hallway, state_cell_heading, state_index,
 )
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-HALLWAY_FILE = REPO_ROOT.parent / "shared" / "data" / "Hallway.pomdp"
 
 PRINT_STEP = 1e-6        # the file's last printed decimal
 FLOAT_SLACK = 1e-12      # binary representation of decimal values like 0.000449
@@ -44,12 +42,9 @@ def model():
 
 @pytest.fixture(scope="module")
 def reference():
-    if not HALLWAY_FILE.is_file():
-        pytest.skip(f"reference file {HALLWAY_FILE} absent (../shared/data exists only "
-                    "next to the development checkout and in CI)")
     from saem_repro.models.pomdp_format import read_pomdp
 
-    return read_pomdp(HALLWAY_FILE)
+    return read_pomdp(shared_file("Hallway.pomdp"))
 
 
 def free(r, c):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,8 +17,8 @@ from saem_repro.models.pomdp_format import (
 )
 from saem_repro.models.tabular import ROW_SUM_ATOL, TabularModel
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-DATA_DIR = REPO_ROOT.parent / "shared" / "data"
+from conftest import shared_file
+
 
 # 3 named states, 2 actions, 2 observations; lines 1-5.
 PRE3 = ("discount: 0.9\n"
@@ -30,12 +29,6 @@ PRE3 = ("discount: 0.9\n"
 # Minimal valid parameters for PRE3.
 BODY3 = "T: *\nidentity\nO: *\nuniform\n"
 
-
-def shared_file(name: str) -> Path:
-    path = DATA_DIR / name
-    if not path.is_file():
-        pytest.skip(f"reference data {path} is absent (it lives in ../shared/data next to the repo)")
-    return path
 
 
 def assert_same_model(m1: TabularModel, m2: TabularModel, names: bool = True) -> None:
