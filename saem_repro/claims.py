@@ -16,6 +16,8 @@ from saem_repro.aggregate import WITHIN
 OFTEN = 0.4
 #: A Hallway run is "trapped" when its final value is below this fraction of the m=1000 mean.
 TRAPPED = 0.9
+#: The chain claims are also reported at this iteration (the paper gives no iteration count).
+EARLY_ITERATION = 200
 
 
 @dataclass(frozen=True)
@@ -24,6 +26,15 @@ class Claim:
     criterion: str
     measured: str
     verdict: str  # "reproduced", "partly reproduced", "not reproduced", "context"
+
+
+def _early_shortfall(runs: pd.DataFrame, env: str, m: int, best: float, k: int) -> str:
+    """``"; at k = ..: a/n runs more than 1 % below"`` -- the picture before convergence."""
+    sub = runs[(runs["env"] == env) & (runs["m"] == m) & (runs["iteration"] == k)]
+    if sub.empty or k >= int(runs[(runs["env"] == env) & (runs["m"] == m)]["iteration"].max()):
+        return ""
+    below = int((sub["value"] < best - WITHIN * abs(best)).sum())
+    return f"; at iteration {k}: {below}/{len(sub)} runs more than {WITHIN:.0%} below"
 
 
 def _row(final: pd.DataFrame, env: str, m: int) -> pd.Series | None:
@@ -48,18 +59,20 @@ def section6_claims(final: pd.DataFrame, runs: pd.DataFrame, theorem1: pd.DataFr
             f"Chain, m = {m1}: SAEM locates the optimal policy in all runs (Fig. 1).",
             f"every run's final value within {WITHIN:.0%} of V*(1)",
             f"{row['n_within_1pct']}/{row['n']} runs within 1 % of V*(1) = {row['best_known']:.4f}; "
-            f"final value {row['final_mean']:.4f} ± {row['final_std']:.4f} after {row['iterations']} iterations",
+            f"final value {row['final_mean']:.4f} ± {row['final_std']:.4f} after {row['iterations']} iterations"
+            + _early_shortfall(runs, "chain", m1, row["best_known"], EARLY_ITERATION),
             "reproduced" if ok else ("partly reproduced" if row["n_within_1pct"] > 0 else "not reproduced"),
         ))
     row = _row(final, "chain", 10)
     if row is not None:
         bad = int(row["n"] - row["n_within_1pct"])
         frac = bad / row["n"]
+        early = _early_shortfall(runs, "chain", 10, row["best_known"], EARLY_ITERATION)
         claims.append(Claim(
             "Chain, m = 10: SAEM often converges to suboptimal policies (local maxima).",
             f"at least {OFTEN:.0%} of runs end more than {WITHIN:.0%} below V*(1)",
             f"{bad}/{row['n']} runs suboptimal; final value {row['final_mean']:.4f} ± {row['final_std']:.4f} "
-            f"(min {row['final_min']:.4f}) vs V*(1) = {row['best_known']:.4f}",
+            f"(min {row['final_min']:.4f}) vs V*(1) = {row['best_known']:.4f}" + early,
             "reproduced" if frac >= OFTEN else ("partly reproduced" if bad > 0 else "not reproduced"),
         ))
     mt, mr = figures["fig2_m_thick"], figures["fig2_m_runs"]
