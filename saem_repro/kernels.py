@@ -148,19 +148,22 @@ def build_alias(indptr, probs):
 
 
 @njit(cache=True)
-def alias_pick(indptr, threshold, alias, row, u):
-    """Global position of the entry of row ``row`` chosen by one uniform ``u`` in [0, 1).
+def alias_draw(threshold, outcome, alternative, offset, width, u):
+    """The outcome of the fixed-width alias row starting at ``offset``, for one uniform ``u``.
 
-    ``v = u n`` gives the column ``j = floor(v)`` and an independent fraction ``v - j``
-    (53 - log2(n) bits) that decides between ``j`` and its alias: O(1) and branch-free,
-    so random outcomes cost no branch mispredictions.
+    ``v = u * width`` gives the column ``j = floor(v)`` and an independent fraction
+    ``v - j`` (53 - log2(width) bits) that decides between the column's own outcome and its
+    alias. Rows have a fixed width per table (padded with zero-probability columns whose
+    threshold is 0), so no row-length lookup stands between the state and the draw, and
+    the choice is made arithmetically: no branch to mispredict on random outcomes. The
+    state-to-state dependency chain of a step is then one round of (independent) loads.
     """
-    lo = indptr[row]
-    n = indptr[row + 1] - lo
-    v = u * n
-    j = min(np.int64(v), n - 1)
-    k = lo + j
-    return k if v - j < threshold[k] else alias[k]
+    v = u * width
+    j = min(np.int64(v), width - 1)
+    k = offset + j
+    keep = np.int64(v - j < threshold[k])
+    alt = np.int64(alternative[k])
+    return alt + keep * (np.int64(outcome[k]) - alt)
 
 
 @njit(cache=True)
@@ -179,43 +182,52 @@ def trajectory_length(variant, log_length_param, horizon, s0, s1, s2, s3):
 
 
 @njit(cache=True)
-def fill_trajectory(T, ratio, n_states, n_actions, is_pomdp, p_base, o_base, z_base,
-                    tab_ptr, tab_idx, tab_thr, tab_alias, tab_rew,
-                    pol_ptr, pol_idx, pol_thr, pol_alias,
+def fill_trajectory(T, ratio, n_states, n_actions, is_pomdp, layout, tab_thr, tab_out, tab_alt,
+                    pol_thr, pol_out, pol_alt, pol_width, r01,
                     xu_out, w_out, offset, s0, s1, s2, s3):
     """Sample steps ``0..T`` into ``xu_out[offset + t] = x_t * A + u_t`` and
     ``w_out[offset + t] = ratio^t r_t``; returns the RNG state.
 
-    ``tab_*`` is one alias-table CSR over all model rows: row 0 is ``start``, row
-    ``p_base + a*S + s`` is ``P[a, s, :]`` (``tab_rew`` holds ``R01[a, s, s']`` at the same
-    positions), row ``o_base + a*S + s'`` is ``O[a, s', :]`` and row ``z_base + s`` is
-    ``Z0[s, :]``. ``pol_*`` is the policy's alias table, one row per input. ``x_t`` is the
-    policy input (state for an MDP, current observation for a POMDP) and
-    ``r_t = R01[u_t, s_t, s_{t+1}]`` the reward of the sampled transition (``s_{T+1}`` is
-    sampled too, to observe ``r_T``).
+    ``tab_*`` hold the model's fixed-width alias rows (see :func:`alias_draw`), one table
+    after another; ``layout = (start offset, start width, P offset, P width, O offset,
+    O width, Z0 offset, Z0 width)``: row ``a*S + s`` of ``P`` is ``P[a, s, :]``, row
+    ``a*S + s'`` of ``O`` is ``O[a, s', :]``, row ``s`` of ``Z0`` the first-observation law.
+    ``pol_*`` is the policy's table, one row of width ``pol_width`` per input. ``x_t`` is
+    the policy input (state for an MDP, current observation for a POMDP) and
+    ``r_t = r01[(u_t*S + s_t)*S + s_{t+1}]`` the reward of the sampled transition
+    (``s_{T+1}`` is sampled too, to observe ``r_T``).
     """
+    start_off = layout[0]
+    start_w = layout[1]
+    p_off = layout[2]
+    p_w = layout[3]
+    o_off = layout[4]
+    o_w = layout[5]
+    z_off = layout[6]
+    z_w = layout[7]
     u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
-    s = tab_idx[alias_pick(tab_ptr, tab_thr, tab_alias, 0, u)]
+    s = alias_draw(tab_thr, tab_out, tab_alt, start_off, start_w, u)
     if is_pomdp:
         u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
-        x = tab_idx[alias_pick(tab_ptr, tab_thr, tab_alias, z_base + s, u)]
+        x = alias_draw(tab_thr, tab_out, tab_alt, z_off + s * z_w, z_w, u)
     else:
         x = s
     bpow = 1.0
     for t in range(T + 1):
         u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
-        a = pol_idx[alias_pick(pol_ptr, pol_thr, pol_alias, x, u)]
+        a = alias_draw(pol_thr, pol_out, pol_alt, x * pol_width, pol_width, u)
         u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
-        k = alias_pick(tab_ptr, tab_thr, tab_alias, p_base + a * n_states + s, u)
+        row = a * n_states + s
+        s_next = alias_draw(tab_thr, tab_out, tab_alt, p_off + row * p_w, p_w, u)
         xu_out[offset + t] = x * n_actions + a
-        w_out[offset + t] = bpow * tab_rew[k]
+        w_out[offset + t] = bpow * r01[row * n_states + s_next]
         bpow *= ratio
-        s = tab_idx[k]
+        s = s_next
         if is_pomdp:
             if t < T:
                 # o_{t+1} ~ O[u_t, s_{t+1}, :]
                 u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
-                x = tab_idx[alias_pick(tab_ptr, tab_thr, tab_alias, o_base + a * n_states + s, u)]
+                x = alias_draw(tab_thr, tab_out, tab_alt, o_off + (a * n_states + s) * o_w, o_w, u)
         else:
             x = s
     return s0, s1, s2, s3
@@ -223,9 +235,8 @@ def fill_trajectory(T, ratio, n_states, n_actions, is_pomdp, p_base, o_base, z_b
 
 @njit(cache=True)
 def statistic_block(b, n_blocks, key, m, variant, log_length_param, ratio, horizon,
-                    n_states, n_actions, is_pomdp, p_base, o_base, z_base,
-                    tab_ptr, tab_idx, tab_thr, tab_alias, tab_rew,
-                    pol_ptr, pol_idx, pol_thr, pol_alias, block_acc):
+                    n_states, n_actions, is_pomdp, layout, tab_thr, tab_out, tab_alt,
+                    pol_thr, pol_out, pol_alt, pol_width, r01, block_acc):
     """Trajectories of block ``b`` (in index order) into ``block_acc``; returns their steps.
 
     One buffer per block, grown by doubling: no allocation per trajectory.
@@ -245,9 +256,8 @@ def statistic_block(b, n_blocks, key, m, variant, log_length_param, ratio, horiz
             xu = np.empty(cap, dtype=np.int32)
             w = np.empty(cap, dtype=np.float64)
         s0, s1, s2, s3 = fill_trajectory(
-            T, ratio, n_states, n_actions, is_pomdp, p_base, o_base, z_base,
-            tab_ptr, tab_idx, tab_thr, tab_alias, tab_rew,
-            pol_ptr, pol_idx, pol_thr, pol_alias, xu, w, 0, s0, s1, s2, s3)
+            T, ratio, n_states, n_actions, is_pomdp, layout, tab_thr, tab_out, tab_alt,
+            pol_thr, pol_out, pol_alt, pol_width, r01, xu, w, 0, s0, s1, s2, s3)
         n_steps += T + 1
         if variant == VARIANT_TERMINAL:
             # Eqs. 15-16: the terminal reward weights every visit of the trajectory.
@@ -282,9 +292,8 @@ def reduce_blocks(acc, steps, m):
 
 @njit(parallel=True, cache=True)
 def statistic_kernel(key, m, variant, log_length_param, ratio, horizon,
-                     n_states, n_inputs, n_actions, is_pomdp, p_base, o_base, z_base,
-                     tab_ptr, tab_idx, tab_thr, tab_alias, tab_rew,
-                     pol_ptr, pol_idx, pol_thr, pol_alias):
+                     n_states, n_inputs, n_actions, is_pomdp, layout, tab_thr, tab_out, tab_alt,
+                     pol_thr, pol_out, pol_alt, pol_width, r01):
     """``(S, env_steps)``: the statistic of eq. 38 (variant-specific weights, see module doc).
 
     ``S`` is flat (n_inputs * n_actions) and already divided by ``m``; ``env_steps`` is
@@ -297,17 +306,15 @@ def statistic_kernel(key, m, variant, log_length_param, ratio, horizon,
     for b in prange(n_blocks):
         steps[b] = statistic_block(
             b, n_blocks, key, m, variant, log_length_param, ratio, horizon,
-            n_states, n_actions, is_pomdp, p_base, o_base, z_base,
-            tab_ptr, tab_idx, tab_thr, tab_alias, tab_rew,
-            pol_ptr, pol_idx, pol_thr, pol_alias, acc[b])
+            n_states, n_actions, is_pomdp, layout, tab_thr, tab_out, tab_alt,
+            pol_thr, pol_out, pol_alt, pol_width, r01, acc[b])
     return reduce_blocks(acc, steps, m)
 
 
 @njit(cache=True)
 def statistic_kernel_serial(key, m, variant, log_length_param, ratio, horizon,
-                            n_states, n_inputs, n_actions, is_pomdp, p_base, o_base, z_base,
-                            tab_ptr, tab_idx, tab_thr, tab_alias, tab_rew,
-                            pol_ptr, pol_idx, pol_thr, pol_alias):
+                            n_states, n_inputs, n_actions, is_pomdp, layout, tab_thr, tab_out,
+                            tab_alt, pol_thr, pol_out, pol_alt, pol_width, r01):
     """:func:`statistic_kernel` on the calling thread: the same blocks in the same order,
     hence bit-identical output, without the thread pool's start-up cost (which dominates
     for small ``m``: a few hundred microseconds, tens of milliseconds on a loaded machine)."""
@@ -317,9 +324,8 @@ def statistic_kernel_serial(key, m, variant, log_length_param, ratio, horizon,
     for b in range(n_blocks):
         steps[b] = statistic_block(
             b, n_blocks, key, m, variant, log_length_param, ratio, horizon,
-            n_states, n_actions, is_pomdp, p_base, o_base, z_base,
-            tab_ptr, tab_idx, tab_thr, tab_alias, tab_rew,
-            pol_ptr, pol_idx, pol_thr, pol_alias, acc[b])
+            n_states, n_actions, is_pomdp, layout, tab_thr, tab_out, tab_alt,
+            pol_thr, pol_out, pol_alt, pol_width, r01, acc[b])
     return reduce_blocks(acc, steps, m)
 
 
@@ -336,9 +342,8 @@ def lengths_kernel(key, m, variant, log_length_param, horizon):
 
 @njit(parallel=True, cache=True)
 def trajectories_kernel(key, m, variant, log_length_param, horizon, offsets,
-                        n_states, n_actions, is_pomdp, p_base, o_base, z_base,
-                        tab_ptr, tab_idx, tab_thr, tab_alias, tab_rew,
-                        pol_ptr, pol_idx, pol_thr, pol_alias):
+                        n_states, n_actions, is_pomdp, layout, tab_thr, tab_out, tab_alt,
+                        pol_thr, pol_out, pol_alt, pol_width, r01):
     """Flat ``(xu, r)`` of all trajectories, trajectory ``i`` at ``offsets[i]:offsets[i+1]``.
 
     Uses exactly the streams of :func:`statistic_kernel`; rewards are raw (``ratio = 1``).
@@ -349,9 +354,8 @@ def trajectories_kernel(key, m, variant, log_length_param, horizon, offsets,
     for i in prange(m):
         s0, s1, s2, s3 = trajectory_seed(key, i)
         T, s0, s1, s2, s3 = trajectory_length(variant, log_length_param, horizon, s0, s1, s2, s3)
-        fill_trajectory(T, 1.0, n_states, n_actions, is_pomdp, p_base, o_base, z_base,
-                        tab_ptr, tab_idx, tab_thr, tab_alias, tab_rew,
-                        pol_ptr, pol_idx, pol_thr, pol_alias, xu, r, offsets[i], s0, s1, s2, s3)
+        fill_trajectory(T, 1.0, n_states, n_actions, is_pomdp, layout, tab_thr, tab_out, tab_alt,
+                        pol_thr, pol_out, pol_alt, pol_width, r01, xu, r, offsets[i], s0, s1, s2, s3)
     return xu, r
 
 

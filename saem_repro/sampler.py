@@ -81,36 +81,46 @@ def iteration_key(seed: int, iteration: int) -> int:
     return int(ss.generate_state(1, dtype=np.uint64)[0])
 
 
-def _sparse_rows(name: str, rows: np.ndarray):
-    """``(counts, columns, values)`` of the positive entries of each row (row-major)."""
+class AliasTable(NamedTuple):
+    """Fixed-width alias rows (:func:`saem_repro.kernels.alias_draw`), flattened row-major:
+    entry ``row * width + j`` keeps ``outcome`` with probability ``threshold`` (given
+    column ``j``), else ``alternative``."""
+
+    threshold: np.ndarray
+    outcome: np.ndarray
+    alternative: np.ndarray
+    width: int
+
+
+def _alias_table(name: str, rows) -> AliasTable:
+    """Alias rows of the positive entries of each row of ``rows`` (shape ``(n, C)``).
+
+    Each row's positive entries are packed to the left and the row is padded to the
+    widest support with zero-probability columns that point at the row's first positive
+    outcome, so a padded column can only ever yield a possible outcome (it is never kept:
+    its threshold is 0, up to the rounding of :func:`saem_repro.kernels.build_alias`).
+    Zero-probability outcomes are never drawn. Rows are normalised by their own totals.
+    Memory is ``n * width`` entries (Hallway's widest transition row, the reset to the
+    start distribution, has 56).
+    """
     rows = np.asarray(rows, dtype=np.float64)
     mask = rows > 0.0
     counts = mask.sum(axis=1)
     if np.any(counts == 0):
         raise ValueError(f"{name} row {int(np.flatnonzero(counts == 0)[0])} has no positive entry")
-    return counts, np.nonzero(mask)[1], mask
-
-
-def _alias_csr(blocks):
-    """One alias-table CSR over the rows of all ``(name, matrix, values)`` blocks.
-
-    Only positive entries are stored, so zero-probability outcomes can never be drawn;
-    :func:`saem_repro.kernels.build_alias` normalises each row by its own total.
-    Returns ``(indptr int64, column int32, threshold, alias int64, values float64)``.
-    """
-    counts, cols, probs, vals = [], [], [], []
-    for name, mat, values in blocks:
-        c, j, mask = _sparse_rows(name, mat)
-        counts.append(c)
-        cols.append(j)
-        probs.append(np.asarray(mat, dtype=np.float64)[mask])
-        vals.append(np.zeros(j.size) if values is None else np.asarray(values, dtype=np.float64)[mask])
-    indptr = np.zeros(sum(c.size for c in counts) + 1, dtype=np.int64)
-    np.cumsum(np.concatenate(counts), out=indptr[1:])
-    probs = np.concatenate(probs)
-    threshold, alias = kernels.build_alias(indptr, probs)
-    return (indptr, np.concatenate(cols).astype(np.int32), threshold, alias,
-            np.ascontiguousarray(np.concatenate(vals)))
+    width = int(counts.max())
+    n = rows.shape[0]
+    # Stable sort by "is zero" packs each row's positive columns, in column order, to the left.
+    order = np.argsort(~mask, axis=1, kind="stable")[:, :width]
+    probs = np.take_along_axis(rows, order, axis=1)
+    outcome = order.astype(np.int32)
+    pad = np.arange(width)[None, :] >= counts[:, None]
+    probs[pad] = 0.0
+    outcome[pad] = np.broadcast_to(outcome[:, :1], outcome.shape)[pad]
+    indptr = np.arange(0, n * width + 1, width, dtype=np.int64)
+    threshold, alias = kernels.build_alias(indptr, np.ascontiguousarray(probs.ravel()))
+    flat = np.ascontiguousarray(outcome.ravel())
+    return AliasTable(threshold, flat, np.ascontiguousarray(flat[alias]), width)
 
 
 def _positive_int(name: str, value) -> int:
@@ -176,15 +186,20 @@ class SaemSampler:
         S, A = model.n_states, model.n_actions
         self.n_inputs = model.n_policy_inputs
         self.n_actions = A
-        r01 = model.scaled_rewards()
-        blocks = [("start", model.start[None, :], None),
-                  ("P", model.P.reshape(A * S, S), r01.reshape(A * S, S))]
+        tables = [_alias_table("start", model.start[None, :]),
+                  _alias_table("P", model.P.reshape(A * S, S))]
         if model.is_pomdp:
-            blocks += [("O", model.O.reshape(A * S, model.n_observations), None),
-                       ("initial_observation", model.initial_observation, None)]
-        # Row bases of P[a, s, :], O[a, s', :] and Z0[s, :] in the combined table.
-        self._bases = (1, 1 + A * S, 1 + 2 * A * S)
-        self._tables = _alias_csr(blocks)
+            tables += [_alias_table("O", model.O.reshape(A * S, model.n_observations)),
+                       _alias_table("initial_observation", model.initial_observation)]
+        offsets = np.cumsum([0] + [t.threshold.size for t in tables])[:-1]
+        layout = [v for t, off in zip(tables, offsets) for v in (off, t.width)]
+        if not model.is_pomdp:
+            layout += [0, 1, 0, 1]  # an MDP draws no observations
+        #: (start offset, width, P offset, width, O offset, width, Z0 offset, width)
+        self._layout = np.array(layout, dtype=np.int64)
+        self._tables = tuple(np.concatenate([getattr(t, f) for t in tables])
+                             for f in ("threshold", "outcome", "alternative"))
+        self._r01 = np.ascontiguousarray(model.scaled_rewards().reshape(-1))
 
     # ----------------------------------------------------------------------------------
     def _policy_tables(self, policy):
@@ -204,7 +219,8 @@ class SaemSampler:
         if bad.size:
             raise ValueError(f"policy row {int(bad[0])} sums to {totals[bad[0]]:.10g}, not 1 "
                              f"(tolerance {POLICY_ROW_ATOL:g})")
-        return _alias_csr([("policy", pi, None)])[:4]
+        table = _alias_table("policy", pi)
+        return table.threshold, table.outcome, table.alternative, table.width
 
     @staticmethod
     def _key(key) -> np.uint64:
@@ -234,7 +250,7 @@ class SaemSampler:
         S, steps = kernel(
             self._key(key), m, self._code, self._log_length, self._ratio, self._horizon,
             self.model.n_states, self.n_inputs, self.n_actions, self.model.is_pomdp,
-            *self._bases, *self._tables, *pol)
+            self._layout, *self._tables, *pol, self._r01)
         return StatisticResult(S=S.reshape(self.n_inputs, self.n_actions),
                                env_steps=int(steps), n_trajectories=m)
 
@@ -248,8 +264,8 @@ class SaemSampler:
         np.cumsum(lengths + 1, out=offsets[1:])
         xu, r = kernels.trajectories_kernel(
             k, m, self._code, self._log_length, self._horizon, offsets,
-            self.model.n_states, self.n_actions, self.model.is_pomdp, *self._bases,
-            *self._tables, *pol)
+            self.model.n_states, self.n_actions, self.model.is_pomdp, self._layout,
+            *self._tables, *pol, self._r01)
         xu = xu.astype(np.int64)
         inputs, actions = np.divmod(xu, self.n_actions)
         return [Trajectory(inputs[a:b], actions[a:b], r[a:b])

@@ -323,24 +323,21 @@ def test_uniforms_range_moments_and_independence():
     assert abs(np.corrcoef(u[:-1], u[1:])[0, 1]) < limit
 
 
-def _pick(tables, row: int, u: float) -> int:
-    """Pure-Python alias draw (``kernels.alias_pick``'s documented rule)."""
-    indptr, _, threshold, alias = tables[:4]
-    lo = int(indptr[row])
-    n = int(indptr[row + 1]) - lo
-    v = u * n
-    j = min(int(v), n - 1)
-    k = lo + j
-    return k if v - j < threshold[k] else int(alias[k])
+def _draw(threshold, outcome, alternative, offset: int, width: int, u: float) -> int:
+    """Pure-Python alias draw (``kernels.alias_draw``'s documented rule)."""
+    v = u * width
+    j = min(int(v), width - 1)
+    k = offset + j
+    return int(outcome[k]) if v - j < threshold[k] else int(alternative[k])
 
 
 def replay(sampler: SaemSampler, policy, key: int, i: int):
     """Trajectory ``i`` re-drawn in Python from ``uniforms_kernel`` in the documented order
     (kernels module docstring); returns ``(inputs, actions, rewards, draws used)``."""
-    tab = sampler._tables
-    pol = sampler._policy_tables(policy)
-    cols, rewards_at = tab[1], tab[4]
-    p_base, o_base, z_base = sampler._bases
+    thr, out, alt = sampler._tables
+    start_off, start_w, p_off, p_w, o_off, o_w, z_off, z_w = (int(v) for v in sampler._layout)
+    pthr, pout, palt, pw = sampler._policy_tables(policy)
+    r01 = sampler.model.scaled_rewards()
     S = sampler.model.n_states
     draws = iter(kernels.uniforms_kernel(np.uint64(key), i, 100_000))
     used = 0
@@ -354,19 +351,19 @@ def replay(sampler: SaemSampler, policy, key: int, i: int):
         T = sampler.horizon
     else:
         T = math.floor(math.log1p(-draw()) / math.log(sampler.delta))
-    s = int(cols[_pick(tab, 0, draw())])
-    x = int(cols[_pick(tab, z_base + s, draw())]) if sampler.model.is_pomdp else s
+    s = _draw(thr, out, alt, start_off, start_w, draw())
+    x = _draw(thr, out, alt, z_off + s * z_w, z_w, draw()) if sampler.model.is_pomdp else s
     inputs, actions, rewards = [], [], []
     for t in range(T + 1):
-        a = int(pol[1][_pick(pol, x, draw())])
-        k = _pick(tab, p_base + a * S + s, draw())
+        a = _draw(pthr, pout, palt, x * pw, pw, draw())
+        s_next = _draw(thr, out, alt, p_off + (a * S + s) * p_w, p_w, draw())
         inputs.append(x)
         actions.append(a)
-        rewards.append(rewards_at[k])
-        s = int(cols[k])
+        rewards.append(r01[a, s, s_next])
+        s = s_next
         if sampler.model.is_pomdp:
             if t < T:
-                x = int(cols[_pick(tab, o_base + a * S + s, draw())])
+                x = _draw(thr, out, alt, o_off + (a * S + s) * o_w, o_w, draw())
         else:
             x = s
     return inputs, actions, rewards, used
@@ -498,18 +495,24 @@ def test_build_alias_reproduces_row_probabilities():
         np.testing.assert_allclose(implied, row / row.sum(), rtol=1e-12, atol=0, err_msg=f"row {r}")
 
 
-def test_alias_pick_frequencies_on_a_uniform_grid():
-    """On the grid ``u = (k + 1/2) / N`` each column gets ``N/n`` points and its threshold
-    splits them, so frequencies equal the probabilities to within ``n / N``."""
-    row = np.array([0.05, 0.3, 1e-9, 0.15, 0.5])
-    indptr = np.array([0, 2, 2 + row.size], dtype=np.int64)
-    probs = np.concatenate([[0.25, 0.75], row])
-    threshold, alias = kernels.build_alias(indptr, probs)
+def test_alias_draw_frequencies_on_a_uniform_grid():
+    """On the grid ``u = (k + 1/2) / N`` each column gets ``N/width`` points and its
+    threshold splits them, so frequencies equal the probabilities to within ``width / N``;
+    zero-probability outcomes (and the padding of narrower rows) are never drawn."""
+    from saem_repro.sampler import _alias_table
+
+    rows = np.array([[0.25, 0.0, 0.75, 0.0, 0.0, 0.0],
+                     [0.05, 0.3, 1e-9, 0.0, 0.15, 0.5]])
+    table = _alias_table("test", rows)
+    assert table.width == 5
     N = 20_000
-    picks = [kernels.alias_pick(indptr, threshold, alias, 1, (k + 0.5) / N) for k in range(N)]
-    freq = np.bincount(np.array(picks) - 2, minlength=row.size) / N
-    assert np.all(np.array(picks) >= 2)  # only row 1's own entries
-    np.testing.assert_allclose(freq, row / row.sum(), rtol=0, atol=row.size / N)
+    for r, row in enumerate(rows):
+        picks = np.array([kernels.alias_draw(table.threshold, table.outcome, table.alternative,
+                                             r * table.width, table.width, (k + 0.5) / N)
+                          for k in range(N)])
+        freq = np.bincount(picks, minlength=row.size) / N
+        assert np.all(freq[row == 0] == 0)
+        np.testing.assert_allclose(freq, row / row.sum(), rtol=0, atol=table.width / N)
 
 
 # ------------------------------------------------------------------------------------------
