@@ -33,6 +33,7 @@ import json
 import os
 import platform
 import random
+import re
 import shutil
 import statistics
 import subprocess
@@ -298,37 +299,17 @@ def bench_throughput(rows: Rows, cfg: Config, models: dict) -> None:
 
 # -- 2. RNG floor -------------------------------------------------------------------------
 
-def _floor_seconds(n: int, repeats: int) -> tuple[float, float]:
-    """Best seconds of ``Generator.random`` for ``n`` uniforms: ``(chunked, bulk)``.
-
-    *chunked*: ``random(out=buf)`` into a reused 512 KiB buffer (pure generation);
-    *bulk*: one ``random(n)`` call, allocation and first-touch page faults included.
-    """
-    rng = np.random.default_rng(12345)
-    buf = np.empty(FLOOR_CHUNK)
-    full, rest = divmod(n, FLOOR_CHUNK)
-    tail = np.empty(rest)
-
-    def chunked():
-        for _ in range(full):
-            rng.random(out=buf)
-        rng.random(out=tail)
-
-    best_c = best_b = float("inf")
-    chunked()
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        chunked()
-        best_c = min(best_c, time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        x = rng.random(n)
-        best_b = min(best_b, time.perf_counter() - t0)
-        del x
-    return best_c, best_b
+#: Uniforms per call when timing the kernel's own generator: 64 KiB outputs stay below
+#: glibc's mmap threshold, so every call reuses heap memory instead of faulting in pages.
+XOSHIRO_CHUNK = 1 << 13
 
 
 def bench_rng_floor(rows: Rows, cfg: Config, models: dict) -> None:
-    """Kernel (1 thread) ns/step against the NumPy RNG floor for the same uniforms."""
+    """Kernel (1 thread, serial kernel) ns/step against the RNG floor for the same uniforms.
+
+    All contenders are timed in turn within each repetition and each keeps its best, so a
+    change in the machine's load between them cannot tilt the ratio.
+    """
     _set_threads(1)
     try:
         for env, model in models.items():
@@ -337,34 +318,63 @@ def bench_rng_floor(rows: Rows, cfg: Config, models: dict) -> None:
             for m in cfg.floor_ms:
                 # The same key every repetition: the floor below is for exactly its uniforms.
                 key = iteration_key(7, 1)
-                runs = _timed(lambda k: _statistic(kern, pol, m, key, parallel=False).env_steps,
-                              cfg.repeats, cfg.min_time)
-                t_kernel = min(dt for dt, _ in runs)
-                steps = runs[0][1]
+                steps = _statistic(kern, pol, m, key, parallel=False).env_steps   # warm-up
                 n = kern.uniforms_used(steps, m)
-                t_chunk, t_bulk = _floor_seconds(n, cfg.repeats)
-                # The kernel's own generator alone: xoshiro256** (kernels.uniforms_kernel), in
-                # calls of FLOOR_CHUNK uniforms (a reused allocation), up to 2^22 uniforms.
-                n_calls = max(1, min(n, 1 << 22) // FLOOR_CHUNK)
-                kernels.uniforms_kernel(np.uint64(key), 0, FLOOR_CHUNK)
-                t_x = min(_once(lambda: [kernels.uniforms_kernel(np.uint64(key), i, FLOOR_CHUNK)
-                                         for i in range(n_calls)])
-                          for _ in range(cfg.repeats)) / (n_calls * FLOOR_CHUNK)
+                rng = np.random.default_rng(12345)
+                buf = np.empty(FLOOR_CHUNK)
+                full, rest = divmod(n, FLOOR_CHUNK)
+                tail = np.empty(rest)
+                n_calls = max(1, min(n, 1 << 22) // XOSHIRO_CHUNK)
+                ukey = np.uint64(key)
+                kernels.uniforms_kernel(ukey, 0, XOSHIRO_CHUNK)
+
+                def chunked():
+                    for _ in range(full):
+                        rng.random(out=buf)
+                    rng.random(out=tail)
+
+                def xoshiro(size):
+                    for i in range(n_calls):  # each output dropped at once: memory is reused
+                        kernels.uniforms_kernel(ukey, i, size)
+
+                contenders = {
+                    "kernel": lambda: _statistic(kern, pol, m, key, parallel=False),
+                    # NumPy's Generator (PCG64), generation only: a reused cache-resident buffer.
+                    "chunked": chunked,
+                    # As specified: one random(n) call (allocation and page faults included).
+                    "bulk": lambda: rng.random(n),
+                    # The kernel's own xoshiro256** alone, per call of XOSHIRO_CHUNK uniforms,
+                    # minus the cost of as many calls that draw one uniform.
+                    "xoshiro": lambda: xoshiro(XOSHIRO_CHUNK),
+                    "xoshiro_calls": lambda: xoshiro(1),
+                }
+                best = {name: float("inf") for name in contenders}
+                chunked()
+                for _ in range(max(cfg.repeats, 5)):
+                    for name, fn in contenders.items():
+                        gc.disable()
+                        try:
+                            best[name] = min(best[name], _once(fn))
+                        finally:
+                            gc.enable()
+                t_kernel, t_chunk, t_bulk = best["kernel"], best["chunked"], best["bulk"]
+                t_x = max(best["xoshiro"] - best["xoshiro_calls"], 0.0) / (n_calls * (XOSHIRO_CHUNK - 1))
                 add = lambda metric, value, unit, target="", note="": rows.add(  # noqa: E731
                     "rng_floor", env, m, "numba", 1, metric, value, unit, target=target, note=note)
                 add("env_steps", steps, "steps")
                 add("uniforms_per_step", n / steps, "uniforms")
-                add("kernel_ns_per_step", 1e9 * t_kernel / steps, "ns")
+                add("kernel_ns_per_step", 1e9 * t_kernel / steps, "ns", note="parallel=False")
                 add("floor_chunked_ns_per_step", 1e9 * t_chunk / steps, "ns",
                     note=f"Generator.random(out=buf), buffer of {FLOOR_CHUNK} doubles reused")
                 add("floor_bulk_ns_per_step", 1e9 * t_bulk / steps, "ns",
                     note="one Generator.random(n) call, allocation included")
                 add("numpy_ns_per_uniform", 1e9 * t_chunk / n, "ns")
                 add("xoshiro_ns_per_uniform", 1e9 * t_x, "ns",
-                    note=f"kernels.uniforms_kernel, {n_calls} calls of {FLOOR_CHUNK}")
+                    note=f"kernels.uniforms_kernel, {n_calls} calls of {XOSHIRO_CHUNK}, call cost removed")
                 add("xoshiro_ns_per_step", 1e9 * t_x * n / steps, "ns", note="the kernel's own RNG share")
                 add("kernel_over_floor_chunked", t_kernel / t_chunk, "x", TARGET_FLOOR_RATIO)
                 add("kernel_over_floor_bulk", t_kernel / t_bulk, "x", TARGET_FLOOR_RATIO)
+                add("kernel_over_xoshiro", t_kernel / (t_x * n), "x", note="kernel time / its own RNG's time")
     finally:
         _set_threads(numba.config.NUMBA_NUM_THREADS)
 
@@ -587,8 +597,10 @@ def bench_workflow(rows: Rows, cfg: Config, repo: Path) -> None:
                                   capture_output=True, text=True, timeout=4 * 3600)
             wall = time.perf_counter() - t0
             ok = proc.returncode == 0
+            done = re.findall(r"(\d+) of (\d+) steps", proc.stderr)
+            jobs = f"{done[-1][0]} of {done[-1][1]} jobs" if done else "no jobs reported"
             rows.add("workflow", "all", 0, "snakemake", 2, "wall_s", wall, "s",
-                     note=f"config {name}; {'ok' if ok else 'FAILED: ' + proc.stderr[-300:]}")
+                     note=f"config {name}; {jobs}; {'ok' if ok else 'FAILED: ' + proc.stderr[-300:]}")
             if not ok:
                 print(proc.stderr[-3000:], file=sys.stderr)
 
@@ -644,6 +656,8 @@ def report(frame: pd.DataFrame, machine: dict) -> str:
                      .to_markdown(index=False))
         n_bad = int((~checked.meets_target.astype(bool)).sum())
         lines += ["", f"{len(checked) - n_bad} of {len(checked)} target checks met"]
+    else:
+        lines.append("no target checks in this run")
     return "\n".join(lines)
 
 
