@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -24,3 +25,39 @@ def shared_file(name: str) -> Path:
         pytest.skip(f"reference file {path} is absent (it lives in ../shared/data next to the "
                     "checkout, or where SAEM_REPRO_SHARED_DATA points)")
     return path
+
+
+# -- random models for property tests ----------------------------------------------------
+
+def _sparse_rows(rng, shape, n_support):
+    """Random distributions over the last axis with ``n_support`` nonzero entries per row."""
+    out = np.zeros(shape)
+    for row in out.reshape(-1, shape[-1]):
+        idx = rng.choice(shape[-1], size=min(n_support, shape[-1]), replace=False)
+        row[idx] = rng.dirichlet(np.ones(idx.size))
+    return out
+
+
+def random_model(seed, S=4, A=2, n_obs=None, gamma=0.9, action_dependent_O=True,
+                 r_range=(-1.0, 3.0), p_support=None):
+    """A random MDP (or POMDP with ``n_obs`` observations) with sparse rows and rewards
+    drawn from ``r_range`` (a range outside [0, 1] makes the reward scaling a genuine
+    affine map)."""
+    from saem_repro.models.tabular import TabularModel
+
+    rng = np.random.default_rng(seed)
+    P = _sparse_rows(rng, (A, S, S), n_support=p_support or max(2, S // 2))
+    R = rng.uniform(*r_range, size=(A, S, S))
+    start = rng.dirichlet(np.ones(S))
+    O = None
+    if n_obs is not None:
+        if action_dependent_O:
+            O = _sparse_rows(rng, (A, S, n_obs), n_support=2)
+        else:
+            O = np.broadcast_to(_sparse_rows(rng, (1, S, n_obs), n_support=2), (A, S, n_obs))
+    return TabularModel(P=P, R=R, start=start, discount=gamma, O=O, name=f"random{seed}")
+
+
+def random_policy(model, seed):
+    """A random stochastic policy, one Dirichlet(1) row per policy input."""
+    return np.random.default_rng(seed).dirichlet(np.ones(model.n_actions), size=model.n_policy_inputs)

@@ -32,38 +32,12 @@ from saem_repro.models.hallway import hallway as build_hallway
 from saem_repro.models.tabular import TabularModel
 from saem_repro.simulate import Categorical, simulate_discounted_returns, simulate_episodes, simulate_rewards
 
+from conftest import random_model, random_policy
+
 Z = 5.0
 
 
 # -- model builders ---------------------------------------------------------------------
-
-def _sparse_rows(rng, shape, n_support):
-    """Random distributions over the last axis with ``n_support`` nonzero entries per row."""
-    out = np.zeros(shape)
-    flat = out.reshape(-1, shape[-1])
-    for row in flat:
-        idx = rng.choice(shape[-1], size=min(n_support, shape[-1]), replace=False)
-        row[idx] = rng.dirichlet(np.ones(idx.size))
-    return out
-
-
-def random_model(seed, S=4, A=2, n_obs=None, gamma=0.9, action_dependent_O=True, r_range=(-1.0, 3.0)):
-    rng = np.random.default_rng(seed)
-    P = _sparse_rows(rng, (A, S, S), n_support=max(2, S // 2))
-    R = rng.uniform(*r_range, size=(A, S, S))
-    start = rng.dirichlet(np.ones(S))
-    O = None
-    if n_obs is not None:
-        if action_dependent_O:
-            O = _sparse_rows(rng, (A, S, n_obs), n_support=2)
-        else:
-            O = np.broadcast_to(_sparse_rows(rng, (1, S, n_obs), n_support=2), (A, S, n_obs))
-    return TabularModel(P=P, R=R, start=start, discount=gamma, O=O, name=f"random{seed}")
-
-
-def random_policy(model, seed):
-    return np.random.default_rng(seed).dirichlet(np.ones(model.n_actions), size=model.n_policy_inputs)
-
 
 def chain_as_pomdp():
     """The chain with O = identity for every action: the observation reveals the state."""

@@ -32,28 +32,15 @@ from saem_repro.theorem1 import (
     write_theorem1,
 )
 
+from conftest import random_model as _random_model
+from conftest import random_policy
+
 Z = 5.0
 
 
-def _sparse_rows(rng, shape, n_support):
-    out = np.zeros(shape)
-    for row in out.reshape(-1, shape[-1]):
-        idx = rng.choice(shape[-1], size=min(n_support, shape[-1]), replace=False)
-        row[idx] = rng.dirichlet(np.ones(idx.size))
-    return out
-
-
 def random_model(seed, S=5, A=3, n_obs=None, gamma=0.9):
-    """Random rewards in [-2, 5] so that the [0, 1] scaling is a genuine affine map."""
-    rng = np.random.default_rng(seed)
-    P = _sparse_rows(rng, (A, S, S), n_support=3)
-    R = rng.uniform(-2.0, 5.0, size=(A, S, S))
-    O = _sparse_rows(rng, (A, S, n_obs), n_support=2) if n_obs else None
-    return TabularModel(P=P, R=R, start=rng.dirichlet(np.ones(S)), discount=gamma, O=O, name=f"rand{seed}")
-
-
-def random_policy(model, seed):
-    return np.random.default_rng(seed).dirichlet(np.ones(model.n_actions), size=model.n_policy_inputs)
+    """Rewards in [-2, 5]: the [0, 1] scaling of eq. (5) is then a genuine affine map."""
+    return _random_model(seed, S=S, A=A, n_obs=n_obs, gamma=gamma, r_range=(-2.0, 5.0), p_support=3)
 
 
 @pytest.fixture(scope="module")
