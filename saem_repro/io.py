@@ -69,8 +69,7 @@ def write_policy_csv(model, policy, path) -> None:
         [(x, u, float(policy[i, j])) for i, x in enumerate(inputs) for j, u in enumerate(model.action_names)],
         columns=["input", "action", "probability"],
     )
-    with atomic_path(path) as tmp:
-        frame.to_csv(tmp, index=False, float_format="%.17g")
+    write_csv(frame, path)
 
 
 def read_policy_csv(model, path):

@@ -26,6 +26,8 @@ import pandas as pd
 import pytest
 import yaml
 
+from saem_repro.workflow_config import run_targets
+
 REPO = Path(__file__).resolve().parents[1]
 WORKFLOW_FILES = ["Snakefile", "config", "workflow", "profiles"]
 QUICK = "config/quick.yaml"
@@ -49,8 +51,6 @@ def _snakemake(workdir: Path, *args: str, timeout: float = 300, **kwargs) -> sub
 
 
 def _targets(workdir: Path, config: dict) -> list[Path]:
-    from saem_repro.workflow_config import run_targets
-
     figures = ["fig1_chain", "fig2_hallway", "sample_size_chain", "sample_size_hallway"]
     files = ["data/hallway.pomdp", "results/curves.csv", "results/final.csv", "results/theorem1.csv",
              "results/theorem1.md", "results/theorem1.tex", "results/summary.md"]
@@ -97,7 +97,7 @@ def test_quick_curves_and_final_are_consistent_with_the_runs(quick_run):
     curves = pd.read_csv(workdir / "results/curves.csv")
     assert list(curves.columns[:8]) == ["env", "m", "iteration", "mean", "std", "min", "max", "n"]
     runs = pd.concat(pd.read_parquet(workdir / p) for p in
-                     __import__("saem_repro.workflow_config", fromlist=["run_targets"]).run_targets(config))
+                     run_targets(config))
     for env, spec in config["envs"].items():
         for m in spec["ms"]:
             sub = runs[(runs["env"] == env) & (runs["m"] == m)]
@@ -225,7 +225,7 @@ def test_killed_run_resumes_without_redoing_finished_jobs(tmp_path, quick_run, h
     reference_dir, _ = quick_run
     workdir = _copy_workflow(tmp_path)
     config = _quick_config()
-    runs = [workdir / p for p in __import__("saem_repro.workflow_config", fromlist=["x"]).run_targets(config)]
+    runs = [workdir / p for p in run_targets(config)]
     proc = subprocess.Popen([sys.executable, "-m", "snakemake", "--cores", "2", "--configfile", QUICK],
                             cwd=workdir, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
