@@ -1,10 +1,10 @@
-"""pytest-benchmark wrappers around the main measurements of ``python -m saem_repro.bench``.
+"""pytest-benchmark wrappers around the main measurements of ``python benchmarks/bench.py``.
 
 Not part of the default test run (``testpaths = ["tests"]``); run with
 
     python -m pytest benchmarks/ --benchmark-only
 
-The full side-by-side comparison, targets and csv are produced by ``saem_repro.bench``;
+The full side-by-side comparison, targets and csv are produced by ``benchmarks.bench``;
 these wrappers give pytest-benchmark's statistics and its ``--benchmark-compare`` history
 for the same calls. The assertions only check that each call did its work.
 """
@@ -15,13 +15,13 @@ import random
 
 import numpy as np
 import pytest
+from bench import ENV_DELTAS
 
-from saem_repro.bench import ENV_DELTAS
-from saem_repro.evaluation import make_value_function
+from saem_repro.evaluation.exact import make_value_function
 from saem_repro.models import chain, hallway
-from saem_repro.reference import ReferenceSampler, reference_sample_trajectories, reference_statistic
-from saem_repro.sampler import SaemSampler, iteration_key
-from saem_repro.vectorized import VectorizedSampler
+from saem_repro.oracles.reference import ReferenceSampler, reference_sample_trajectories, reference_statistic
+from saem_repro.oracles.vectorized import VectorizedSampler
+from saem_repro.sampling.sampler import SaemSampler, iteration_key
 
 ENVS = ("chain", "hallway")
 
@@ -61,8 +61,9 @@ def test_reference_statistic(benchmark, models, env):
 
     def run():
         trajs = reference_sample_trajectories(ref, pol, 20, random.Random(1), "infinite", delta)
-        return reference_statistic(trajs, model.n_policy_inputs, model.n_actions, "infinite",
-                                   model.discount, delta)
+        return reference_statistic(
+            trajs, model.n_policy_inputs, model.n_actions, "infinite", model.discount, delta
+        )
 
     S = benchmark.pedantic(run, rounds=3, warmup_rounds=1)
     assert len(S) == model.n_policy_inputs and all(np.isfinite(v) for row in S for v in row)

@@ -55,17 +55,27 @@ def _build_parser() -> _Parser:
     run.add_argument("--env", required=True, help="'chain', 'hallway' or a path to a .pomdp file")
     run.add_argument("--m", type=_positive_int, required=True, help="trajectories per iteration")
     run.add_argument("--seed", type=_nonnegative_int, default=0)
-    run.add_argument("--iterations", type=_nonnegative_int, default=None,
-                     help="SAEM iterations (default: 1000 for chain, 200 otherwise)")
-    run.add_argument("--delta", type=float, default=None,
-                     help="length prior parameter, gamma <= delta < 1 (default: gamma for chain, 0.99 otherwise)")
+    run.add_argument(
+        "--iterations",
+        type=_nonnegative_int,
+        default=None,
+        help="SAEM iterations (default: 1000 for chain, 200 otherwise)",
+    )
+    run.add_argument(
+        "--delta",
+        type=float,
+        default=None,
+        help="length prior parameter, gamma <= delta < 1 (default: gamma for chain, 0.99 otherwise)",
+    )
     run.add_argument("--schedule", default=None, help="step sizes: constant:c | power:p | burnin:K,power:p")
     run.add_argument("--variant", choices=("infinite", "finite", "terminal"), default="infinite")
     run.add_argument("--horizon", type=_positive_int, default=None, help="H for --variant finite")
     run.add_argument("--q0", type=float, default=0.0, help="initial constant Q_0 (>= 0)")
     run.add_argument("--out", required=True, help="output table (.parquet or .csv)")
     run.add_argument("--policy-out", default=None, help="also write the final policy as a tidy .csv")
-    run.add_argument("--label", default=None, help="env name recorded in the table (default: the model's name)")
+    run.add_argument(
+        "--label", default=None, help="env name recorded in the table (default: the model's name)"
+    )
     run.add_argument("--no-progress", action="store_true", help="never show a progress bar")
 
     hw = sub.add_parser("hallway-model", help="write the generated Hallway POMDP as a .pomdp file")
@@ -85,9 +95,9 @@ def _cmd_run(args: argparse.Namespace) -> None:
     import numpy as np
     from tqdm.auto import tqdm
 
+    from saem_repro.learners.saem import DEFAULT_SCHEDULE, parse_schedule, run_saem
     from saem_repro.models import load_env
     from saem_repro.models.pomdp_format import PomdpFormatError
-    from saem_repro.saem import DEFAULT_SCHEDULE, parse_schedule, run_saem
 
     out = Path(args.out)
     if out.suffix not in (".parquet", ".csv"):
@@ -121,12 +131,25 @@ def _cmd_run(args: argparse.Namespace) -> None:
     if args.q0 < 0:
         raise CliError(f"saem-repro run: error: --q0 {args.q0!r}: must be >= 0")
 
-    bar = tqdm(total=iterations, desc=f"saem {model.name} m={args.m}", unit="it", delay=2.0,
-               disable=True if args.no_progress else None, file=sys.stderr)
+    bar = tqdm(
+        total=iterations,
+        desc=f"saem {model.name} m={args.m}",
+        unit="it",
+        delay=2.0,
+        disable=True if args.no_progress else None,
+        file=sys.stderr,
+    )
     try:
         result = run_saem(
-            model, args.m, iterations, args.seed, schedule=schedule, delta=delta,
-            variant=args.variant, horizon=args.horizon, q0=args.q0,
+            model,
+            args.m,
+            iterations,
+            args.seed,
+            schedule=schedule,
+            delta=delta,
+            variant=args.variant,
+            horizon=args.horizon,
+            q0=args.q0,
             env_name=args.label or (str(args.env) if str(args.env) in ENV_DEFAULTS else model.name),
             progress=lambda k: bar.update(1),
         )
@@ -140,12 +163,14 @@ def _cmd_run(args: argparse.Namespace) -> None:
     if args.policy_out is not None:
         write_policy_csv(model, result.policy, args.policy_out)
     last = result.table.iloc[-1]
-    print(f"{model.name}: m={args.m} seed={args.seed} iterations={iterations} "
-          f"final value {last['value']:.6g} ({int(last['env_steps'])} env steps) -> {out}")
+    print(
+        f"{model.name}: m={args.m} seed={args.seed} iterations={iterations} "
+        f"final value {last['value']:.6g} ({int(last['env_steps'])} env steps) -> {out}"
+    )
 
 
 def _cmd_warm_jit(args: argparse.Namespace) -> None:
-    from saem_repro.sampler import warm_jit
+    from saem_repro.warm_jit import warm_jit
 
     report = warm_jit()
     text = report.to_csv(sep="\t", index=False)

@@ -12,8 +12,8 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 
 @contextlib.contextmanager
@@ -26,8 +26,9 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
     """
     dest = Path(path)
     dest.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=suffix if suffix is not None else dest.suffix,
-                               dir=dest.parent)
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{dest.name}.", suffix=suffix if suffix is not None else dest.suffix, dir=dest.parent
+    )
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -83,7 +84,9 @@ def read_policy_csv(model, path):
     policy = np.full((len(inputs), len(actions)), np.nan)
     for row in frame.itertuples(index=False):
         if row.input not in inputs or row.action not in actions:
-            raise ValueError(f"{path}: unknown input/action {row.input!r}/{row.action!r} for model {model.name}")
+            raise ValueError(
+                f"{path}: unknown input/action {row.input!r}/{row.action!r} for model {model.name}"
+            )
         policy[inputs.index(row.input), actions.index(row.action)] = row.probability
     if np.isnan(policy).any():
         raise ValueError(f"{path}: policy table is incomplete for model {model.name}")

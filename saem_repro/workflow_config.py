@@ -50,16 +50,21 @@ def check_config(config: dict) -> None:
         raise ConfigError("config key 'envs': no experiment configured")
     for env, spec in envs.items():
         if env not in ENV_DISCOUNT:
-            raise ConfigError(f"config key 'envs.{env}': unknown env (expected one of {sorted(ENV_DISCOUNT)})")
+            raise ConfigError(
+                f"config key 'envs.{env}': unknown env (expected one of {sorted(ENV_DISCOUNT)})"
+            )
         gamma = ENV_DISCOUNT[env]
         delta = spec["delta"]
         if delta == "gamma":
             if env != "chain":
                 raise ConfigError(
                     f"config key 'envs.{env}.delta': 'gamma' (the constant-b limit) is documented for the chain "
-                    f"only; use a number in ({gamma}, 1)")
+                    f"only; use a number in ({gamma}, 1)"
+                )
         elif not gamma < float(delta) < 1.0:
-            raise ConfigError(f"config key 'envs.{env}.delta': {delta} must satisfy gamma = {gamma} < delta < 1")
+            raise ConfigError(
+                f"config key 'envs.{env}.delta': {delta} must satisfy gamma = {gamma} < delta < 1"
+            )
         for m in spec["ms"]:
             if int(m) <= 0:
                 raise ConfigError(f"config key 'envs.{env}.ms': m = {m} must be > 0")
@@ -77,7 +82,8 @@ def check_config(config: dict) -> None:
         for d in deltas:
             if not ENV_DISCOUNT[env] < float(d) < 1.0:
                 raise ConfigError(
-                    f"config key 'theorem1.deltas.{env}': {d} must satisfy gamma = {ENV_DISCOUNT[env]} < delta < 1")
+                    f"config key 'theorem1.deltas.{env}': {d} must satisfy gamma = {ENV_DISCOUNT[env]} < delta < 1"
+                )
         if t1["learned_m"] not in envs[env]["ms"]:
             raise ConfigError(f"config key 'theorem1.learned_m': {t1['learned_m']} is not in envs.{env}.ms")
     if config.get("saem", {}).get("variant") == "finite" and "horizon" not in config["saem"]:

@@ -22,12 +22,15 @@ def shared_file(name: str) -> Path:
     """``SHARED_DATA / name``, or skip the calling test with the reason."""
     path = SHARED_DATA / name
     if not path.is_file():
-        pytest.skip(f"reference file {path} is absent (it lives in ../shared/data next to the "
-                    "checkout, or where SAEM_REPRO_SHARED_DATA points)")
+        pytest.skip(
+            f"reference file {path} is absent (it lives in ../shared/data next to the "
+            "checkout, or where SAEM_REPRO_SHARED_DATA points)"
+        )
     return path
 
 
 # -- random models for property tests ----------------------------------------------------
+
 
 def _sparse_rows(rng, shape, n_support):
     """Random distributions over the last axis with ``n_support`` nonzero entries per row."""
@@ -38,8 +41,9 @@ def _sparse_rows(rng, shape, n_support):
     return out
 
 
-def random_model(seed, S=4, A=2, n_obs=None, gamma=0.9, action_dependent_O=True,
-                 r_range=(-1.0, 3.0), p_support=None):
+def random_model(
+    seed, S=4, A=2, n_obs=None, gamma=0.9, action_dependent_O=True, r_range=(-1.0, 3.0), p_support=None
+):
     """A random MDP (or POMDP with ``n_obs`` observations) with sparse rows and rewards
     drawn from ``r_range`` (a range outside [0, 1] makes the reward scaling a genuine
     affine map)."""

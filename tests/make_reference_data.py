@@ -13,7 +13,7 @@ The file keeps only the columns plotting reads plus the parameter columns, for t
 ``chain`` and ``hallway`` environments and iterations ``0..--max-iteration``; floats are
 written with 10 significant digits so the committed file is stable and small. Before
 writing, the table is checked against the runs-table contract (:func:`check_runs`) and
-aggregated with :func:`saem_repro.aggregate.learning_curves` so a table the figures cannot
+aggregated with :func:`saem_repro.analysis.aggregate.learning_curves` so a table the figures cannot
 use is rejected here rather than in the tests.
 """
 
@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from saem_repro.aggregate import learning_curves
-from saem_repro.evaluation import optimal_mdp, policy_value
+from saem_repro.analysis.aggregate import learning_curves
+from saem_repro.evaluation.exact import optimal_mdp, policy_value
 from saem_repro.io import atomic_path
 from saem_repro.models import chain
 from saem_repro.models.hallway import hallway
@@ -43,6 +43,7 @@ ENVS = ("chain", "hallway")
 
 
 # -- exact values (used by the placeholder and by the tests) --------------------------------
+
 
 def chain_optimal_value() -> tuple[float, tuple[int, ...]]:
     """``V*(1)`` of the chain (original units) and the optimal action in each state."""
@@ -62,6 +63,7 @@ def uniform_values() -> dict[str, float]:
 
 # -- contract check ---------------------------------------------------------------------------
 
+
 def check_runs(runs: pd.DataFrame) -> None:
     """Raise ValueError when ``runs`` breaks the runs-table contract the figures rely on."""
     missing = [c for c in COLUMNS if c not in runs.columns]
@@ -75,8 +77,9 @@ def check_runs(runs: pd.DataFrame) -> None:
     for (env, m, seed), run in runs.groupby(["env", "m", "seed"]):
         its = np.sort(run["iteration"].to_numpy())
         if its[0] != 0 or not np.array_equal(its, np.arange(len(its))):
-            raise ValueError(f"runs: env={env!r}, m={m}, seed={seed}: iterations are not "
-                             f"0, 1, ..., {len(its) - 1}")
+            raise ValueError(
+                f"runs: env={env!r}, m={m}, seed={seed}: iterations are not 0, 1, ..., {len(its) - 1}"
+            )
         run = run.sort_values("iteration")
         for col in ("env_steps", "wall_time_s"):
             if (np.diff(run[col].to_numpy(dtype=float)) < 0).any():
@@ -99,6 +102,7 @@ def reduce_runs(runs: pd.DataFrame, max_iteration: int | None = None) -> pd.Data
 
 
 # -- PLACEHOLDER data -------------------------------------------------------------------------
+
 
 def placeholder_runs(n_iterations: int = 30, n_seeds: int = 5, seed: int = 20090614) -> pd.DataFrame:
     """PLACEHOLDER runs table synthesised with numpy -- NOT produced by SAEM.
@@ -138,10 +142,25 @@ def placeholder_runs(n_iterations: int = 30, n_seeds: int = 5, seed: int = 20090
             # Trajectory lengths ~ Geometric(1 - delta): about m / (1 - delta) steps per iteration.
             per_iter = rng.negative_binomial(m, 0.01, size=n_iterations) + m
             steps = np.concatenate([[0], np.cumsum(per_iter)])
-            wall = np.concatenate([[0.0], np.cumsum(per_iter * rng.uniform(1.5e-7, 2.5e-7, size=n_iterations))])
+            wall = np.concatenate(
+                [[0.0], np.cumsum(per_iter * rng.uniform(1.5e-7, 2.5e-7, size=n_iterations))]
+            )
             for i in k:
-                rows.append((env, m, sd, int(i), float(value[i]), int(steps[i]), float(wall[i]),
-                             "constant", 0.99, gammas[env], "placeholder"))
+                rows.append(
+                    (
+                        env,
+                        m,
+                        sd,
+                        int(i),
+                        float(value[i]),
+                        int(steps[i]),
+                        float(wall[i]),
+                        "constant",
+                        0.99,
+                        gammas[env],
+                        "placeholder",
+                    )
+                )
     return pd.DataFrame(rows, columns=COLUMNS)
 
 
@@ -162,10 +181,15 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     src = parser.add_mutually_exclusive_group(required=True)
     src.add_argument("--runs", type=Path, help="runs table from the workflow (.csv or .parquet)")
-    src.add_argument("--placeholder", action="store_true",
-                     help="synthesise a PLACEHOLDER table with numpy instead")
-    parser.add_argument("--max-iteration", type=int, default=None,
-                        help="keep iterations 0..N only (keeps the committed file small)")
+    src.add_argument(
+        "--placeholder", action="store_true", help="synthesise a PLACEHOLDER table with numpy instead"
+    )
+    parser.add_argument(
+        "--max-iteration",
+        type=int,
+        default=None,
+        help="keep iterations 0..N only (keeps the committed file small)",
+    )
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = parser.parse_args(argv)
     runs = placeholder_runs() if args.placeholder else read_runs(args.runs)

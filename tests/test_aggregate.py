@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from saem_repro.aggregate import best_found, final_values, learning_curves
+from saem_repro.analysis.aggregate import best_found, final_values, learning_curves
 
 
 def hand_runs():

@@ -3,8 +3,8 @@
 import pandas as pd
 import pytest
 
-from saem_repro.aggregate import final_values
-from saem_repro.claims import section6_claims, summary_markdown
+from saem_repro.analysis.aggregate import final_values
+from saem_repro.analysis.claims import section6_claims, summary_markdown
 
 V_STAR = 354.7681
 FIGS = {"fig1_m": 50, "fig2_m_thick": 1000, "fig2_m_runs": 100}
@@ -27,12 +27,14 @@ def _claims(runs):
 
 
 def test_paper_like_outcome_is_reproduced_everywhere():
-    runs = _runs({
-        ("chain", 50): [V_STAR] * 5,
-        ("chain", 10): [V_STAR, 300.0, 310.0, V_STAR, 250.0],
-        ("hallway", 1000): [0.60, 0.59, 0.61, 0.60, 0.58],
-        ("hallway", 100): [0.20, 0.25, 0.55, 0.57, 0.59],
-    })
+    runs = _runs(
+        {
+            ("chain", 50): [V_STAR] * 5,
+            ("chain", 10): [V_STAR, 300.0, 310.0, V_STAR, 250.0],
+            ("hallway", 1000): [0.60, 0.59, 0.61, 0.60, 0.58],
+            ("hallway", 100): [0.20, 0.25, 0.55, 0.57, 0.59],
+        }
+    )
     claims = _claims(runs)
     assert claims["Chain, m = 50"].verdict == "reproduced"
     assert claims["Chain, m = 10"].verdict == "reproduced"
@@ -44,12 +46,15 @@ def test_paper_like_outcome_is_reproduced_everywhere():
 
 
 def test_failures_are_reported_as_such():
-    runs = _runs({
-        ("chain", 50): [V_STAR, V_STAR, 300.0, V_STAR, V_STAR],
-        ("chain", 10): [V_STAR] * 5,
-        ("hallway", 1000): [0.60, 0.20, 0.61, 0.60, 0.58],   # one bad run: spread not small
-        ("hallway", 100): [0.55, 0.57, 0.59, 0.58, 0.56],
-    }, early=300.0)
+    runs = _runs(
+        {
+            ("chain", 50): [V_STAR, V_STAR, 300.0, V_STAR, V_STAR],
+            ("chain", 10): [V_STAR] * 5,
+            ("hallway", 1000): [0.60, 0.20, 0.61, 0.60, 0.58],  # one bad run: spread not small
+            ("hallway", 100): [0.55, 0.57, 0.59, 0.58, 0.56],
+        },
+        early=300.0,
+    )
     claims = _claims(runs)
     assert claims["Chain, m = 50"].verdict == "partly reproduced"
     assert claims["Chain, m = 10"].verdict == "not reproduced"

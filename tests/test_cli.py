@@ -13,8 +13,27 @@ from saem_repro.models import chain
 
 def test_run_writes_tidy_table_and_policy(tmp_path):
     out, pol = tmp_path / "run.parquet", tmp_path / "policy.csv"
-    assert main(["run", "--env", "chain", "--m", "20", "--seed", "1", "--iterations", "4",
-                 "--out", str(out), "--policy-out", str(pol), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--env",
+                "chain",
+                "--m",
+                "20",
+                "--seed",
+                "1",
+                "--iterations",
+                "4",
+                "--out",
+                str(out),
+                "--policy-out",
+                str(pol),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     table = pd.read_parquet(out)
     assert list(table["iteration"]) == [0, 1, 2, 3, 4]
     for col in ("env", "m", "seed", "value", "env_steps", "wall_time_s", "schedule", "delta", "gamma"):
@@ -69,8 +88,22 @@ def test_malformed_pomdp_file_refused(tmp_path, capsys):
 
 def test_console_entry_point_exit_code(tmp_path):
     """The real process: exit status 2 and a single stderr line."""
-    proc = subprocess.run([sys.executable, "-m", "saem_repro", "run", "--env", "chain", "--m", "0",
-                           "--out", str(tmp_path / "x.parquet")], capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "saem_repro",
+            "run",
+            "--env",
+            "chain",
+            "--m",
+            "0",
+            "--out",
+            str(tmp_path / "x.parquet"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1
 

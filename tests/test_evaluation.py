@@ -12,8 +12,9 @@ import itertools
 
 import numpy as np
 import pytest
+from conftest import random_model, random_policy
 
-from saem_repro.evaluation import (
+from saem_repro.evaluation.exact import (
     MemorylessEvaluator,
     PairEvaluator,
     PolicyError,
@@ -27,17 +28,21 @@ from saem_repro.evaluation import (
     optimal_mdp,
     policy_value,
 )
+from saem_repro.evaluation.simulate import (
+    Categorical,
+    simulate_discounted_returns,
+    simulate_episodes,
+    simulate_rewards,
+)
 from saem_repro.models import chain
 from saem_repro.models.hallway import hallway as build_hallway
 from saem_repro.models.tabular import TabularModel
-from saem_repro.simulate import Categorical, simulate_discounted_returns, simulate_episodes, simulate_rewards
-
-from conftest import random_model, random_policy
 
 Z = 5.0
 
 
 # -- model builders ---------------------------------------------------------------------
+
 
 def chain_as_pomdp():
     """The chain with O = identity for every action: the observation reveals the state."""
@@ -53,14 +58,17 @@ def hallway():
 
 # -- plain-Python references --------------------------------------------------------------
 
+
 def reference_mdp_value(model, pi, sweeps=3000):
     """Gauss-Seidel iteration of the Bellman equation with explicit loops."""
     S, A, g = model.n_states, model.n_actions, model.discount
     V = [0.0] * S
     for _ in range(sweeps):
         for s in range(S):
-            V[s] = sum(pi[s][a] * sum(model.P[a][s][t] * (model.R[a][s][t] + g * V[t]) for t in range(S))
-                       for a in range(A))
+            V[s] = sum(
+                pi[s][a] * sum(model.P[a][s][t] * (model.R[a][s][t] + g * V[t]) for t in range(S))
+                for a in range(A)
+            )
     return np.array(V)
 
 
@@ -105,11 +113,16 @@ def reference_expected_reward(model, pi, t):
                         total += w * rec(s2, o2, depth + 1)
         return total
 
-    return sum(model.start[s] * Z0[s][o] * rec(s, o, 0) for s in range(S) for o in range(n_obs)
-               if model.start[s] * Z0[s][o])
+    return sum(
+        model.start[s] * Z0[s][o] * rec(s, o, 0)
+        for s in range(S)
+        for o in range(n_obs)
+        if model.start[s] * Z0[s][o]
+    )
 
 
 # -- MDP: chain ---------------------------------------------------------------------------
+
 
 def test_chain_optimal_policy_is_always_a():
     model = chain()
@@ -145,7 +158,7 @@ def test_mdp_value_matches_plain_python_reference_and_q_is_consistent():
 
 
 def test_policy_value_original_units_equals_unscaled_scaled_value():
-    model = chain()                    # rewards 0..10: scale 10, so the map is non-trivial
+    model = chain()  # rewards 0..10: scale 10, so the map is non-trivial
     pi = random_policy(model, 3)
     v = policy_value(model, pi)
     v01 = policy_value(model, pi, rewards=model.scaled_rewards())
@@ -162,7 +175,7 @@ def test_chain_value_vs_monte_carlo(start_uniform):
     model = TabularModel(P=m.P, R=m.R, start=start, discount=m.discount)
     pi = random_policy(model, 7)
     H, n = 1200, 8000
-    bias = model.discount ** (H + 1) * 10.0 / (1 - model.discount)     # ~5.7e-3
+    bias = model.discount ** (H + 1) * 10.0 / (1 - model.discount)  # ~5.7e-3
     ret = simulate_discounted_returns(model, pi, n, H, np.random.default_rng(11 + start_uniform))
     se = ret.std(ddof=1) / np.sqrt(n)
     exact = policy_value(model, pi)
@@ -176,7 +189,7 @@ def _check_per_step_rewards(model, pi, H, n, seed):
     assert rew.shape == (n, H + 1)
     mean = expected_rewards(model, pi, H)
     second = expected_rewards(model, pi, H, rewards=np.asarray(model.R) ** 2)
-    var = np.maximum(second - mean ** 2, 0.0)
+    var = np.maximum(second - mean**2, 0.0)
     err = np.abs(rew.mean(axis=0) - mean)
     assert np.all(err <= Z * np.sqrt(var / n) + 1e-12), np.max(err / np.sqrt(var / n + 1e-300))
 
@@ -198,9 +211,11 @@ def test_expected_rewards_matches_path_enumeration():
 
 def test_discounted_expected_rewards_sum_to_value(hallway):
     """sum_t gamma^t E[r_t] (forward propagation) = V (linear solve); tail <= gamma^(H+1) max|r|/(1-gamma)."""
-    for model, pi in [(chain(), random_policy(chain(), 0)),
-                      (random_model(8, S=5, A=3, n_obs=4), None),
-                      (hallway, hallway.uniform_policy())]:
+    for model, pi in [
+        (chain(), random_policy(chain(), 0)),
+        (random_model(8, S=5, A=3, n_obs=4), None),
+        (hallway, hallway.uniform_policy()),
+    ]:
         if pi is None:
             pi = random_policy(model, 9)
         g = model.discount
@@ -211,6 +226,7 @@ def test_discounted_expected_rewards_sum_to_value(hallway):
 
 
 # -- memoryless POMDP evaluation ------------------------------------------------------------
+
 
 def test_identity_observations_give_the_mdp_value():
     pomdp, mdp = chain_as_pomdp(), chain()
@@ -250,8 +266,11 @@ def test_pairs_and_reduced_solvers_agree_on_random_pomdps(seed, dep):
 
 
 def test_pairs_and_reduced_solvers_agree_on_hallway(hallway):
-    ev, sa, pe = MemorylessEvaluator(hallway), MemorylessEvaluator(hallway, reduction="state_action"), \
-        PairEvaluator(hallway)
+    ev, sa, pe = (
+        MemorylessEvaluator(hallway),
+        MemorylessEvaluator(hallway, reduction="state_action"),
+        PairEvaluator(hallway),
+    )
     assert ev.reduction == "state"
     for k in range(3):
         pi = hallway.uniform_policy() if k == 0 else random_policy(hallway, k)
@@ -264,7 +283,7 @@ def test_memoryless_value_vs_monte_carlo_random_pomdp():
     model = random_model(12, S=5, A=3, n_obs=3, gamma=0.9)
     pi = random_policy(model, 13)
     H, n = 300, 20000
-    bias = model.discount ** (H + 1) * np.abs(model.R).max() / (1 - model.discount)   # ~5e-13
+    bias = model.discount ** (H + 1) * np.abs(model.R).max() / (1 - model.discount)  # ~5e-13
     ret = simulate_discounted_returns(model, pi, n, H, np.random.default_rng(14))
     se = ret.std(ddof=1) / np.sqrt(n)
     assert abs(ret.mean() - memoryless_policy_value(model, pi)) <= Z * se + bias
@@ -273,7 +292,7 @@ def test_memoryless_value_vs_monte_carlo_random_pomdp():
 def test_memoryless_value_vs_monte_carlo_hallway(hallway):
     pi = random_policy(hallway, 21)
     H, n = 400, 15000
-    bias = hallway.discount ** (H + 1) * 1.0 / (1 - hallway.discount)                   # ~2.4e-8
+    bias = hallway.discount ** (H + 1) * 1.0 / (1 - hallway.discount)  # ~2.4e-8
     ret = simulate_discounted_returns(hallway, pi, n, H, np.random.default_rng(22))
     se = ret.std(ddof=1) / np.sqrt(n)
     assert abs(ret.mean() - policy_value(hallway, pi)) <= Z * se + bias
@@ -289,8 +308,9 @@ def test_value_function_factory_on_hallway(hallway):
 
 # -- simulator --------------------------------------------------------------------------------
 
+
 def test_categorical_respects_support_and_frequencies():
-    probs = np.array([[0.0, 0.3, 0.0, 0.7], [0.5, 0.5 - 1e-6, 0.0, 0.0]])   # row 2 sums to 1 - 1e-6
+    probs = np.array([[0.0, 0.3, 0.0, 0.7], [0.5, 0.5 - 1e-6, 0.0, 0.0]])  # row 2 sums to 1 - 1e-6
     cat = Categorical(probs)
     rng = np.random.default_rng(0)
     n = 40000
@@ -317,6 +337,7 @@ def test_simulated_episodes_follow_the_model_support():
 
 # -- error paths ------------------------------------------------------------------------------
 
+
 def test_bad_policies_are_rejected_with_clear_errors(hallway):
     m = chain()
     with pytest.raises(PolicyError, match=r"expected shape \(5, 2\)"):
@@ -334,7 +355,7 @@ def test_bad_policies_are_rejected_with_clear_errors(hallway):
     with pytest.raises(PolicyError, match="not finite"):
         check_policy(nan, 5, 2)
     with pytest.raises(PolicyError, match=r"\(observations, actions\)"):
-        MemorylessEvaluator(hallway).value(np.full((60, 5), 0.2))     # a state policy on a POMDP
+        MemorylessEvaluator(hallway).value(np.full((60, 5), 0.2))  # a state policy on a POMDP
     with pytest.raises(PolicyError):
         expected_rewards(hallway, np.full((21, 4), 0.25), 3)
 

@@ -56,12 +56,19 @@ from matplotlib.container import ErrorbarContainer
 from matplotlib.figure import Figure
 from matplotlib.testing.compare import compare_images
 
-from saem_repro.aggregate import learning_curves
-from saem_repro.evaluation import policy_value
-from saem_repro.plotting import (
-    DPI, STYLE_PATH, XLABEL, YLABEL, plot_fig1_chain, plot_fig2_hallway, plot_policy_heatmap,
-    plot_sample_size, save_figure,
+from saem_repro.analysis.aggregate import learning_curves
+from saem_repro.analysis.plotting import (
+    DPI,
+    STYLE_PATH,
+    XLABEL,
+    YLABEL,
+    plot_fig1_chain,
+    plot_fig2_hallway,
+    plot_policy_heatmap,
+    plot_sample_size,
+    save_figure,
 )
+from saem_repro.evaluation.exact import policy_value
 
 HERE = Path(__file__).resolve().parent
 BASELINE_DIR = HERE / "baseline"
@@ -79,16 +86,14 @@ FREETYPE_VERSION = "2.6.1"
 HALLWAY_REFERENCE = 1.0
 
 
-def _image_environment_problem(mpl_version: str | None = None,
-                               freetype: str | None = None) -> str | None:
+def _image_environment_problem(mpl_version: str | None = None, freetype: str | None = None) -> str | None:
     """Why the baselines do not apply to this matplotlib, or None when they do."""
     mpl_version = matplotlib.__version__ if mpl_version is None else mpl_version
     ft = matplotlib.ft2font.__freetype_version__ if freetype is None else freetype
     version = tuple(int(x) for x in mpl_version.split(".")[:2])
     lo, hi = MPL_RANGE
     if not lo <= version < hi:
-        return (f"baselines are for matplotlib >={lo[0]}.{lo[1]},<{hi[0]}.{hi[1]}; "
-                f"installed {mpl_version}")
+        return f"baselines are for matplotlib >={lo[0]}.{lo[1]},<{hi[0]}.{hi[1]}; installed {mpl_version}"
     if ft != FREETYPE_VERSION:
         return f"baselines were rendered with FreeType {FREETYPE_VERSION}; matplotlib uses {ft}"
     return None
@@ -97,8 +102,13 @@ def _image_environment_problem(mpl_version: str | None = None,
 _IMAGE_PROBLEM = _image_environment_problem()
 image_environment = pytest.mark.skipif(_IMAGE_PROBLEM is not None, reason=_IMAGE_PROBLEM or "")
 
-MPL_COMPARE = dict(baseline_dir="baseline", tolerance=TOLERANCE, style=STYLE_PATH,
-                   savefig_kwargs={"dpi": DPI}, deterministic=True)
+MPL_COMPARE = dict(
+    baseline_dir="baseline",
+    tolerance=TOLERANCE,
+    style=STYLE_PATH,
+    savefig_kwargs={"dpi": DPI},
+    deterministic=True,
+)
 
 
 def _load_generator():
@@ -130,9 +140,14 @@ class Reference:
         return plot_fig1_chain(self.curves if curves is None else curves, self.v_star, m=self.m_fig1)
 
     def fig2(self):
-        return plot_fig2_hallway(self.curves, self.runs, m_thick=self.m_thick, m_runs=self.m_runs,
-                                 reference=HALLWAY_REFERENCE,
-                                 reference_label="model-based solvers (about 1)")
+        return plot_fig2_hallway(
+            self.curves,
+            self.runs,
+            m_thick=self.m_thick,
+            m_runs=self.m_runs,
+            reference=HALLWAY_REFERENCE,
+            reference_label="model-based solvers (about 1)",
+        )
 
 
 @pytest.fixture(scope="module")
@@ -145,6 +160,7 @@ def _close(fig) -> None:
 
 
 # -- image regression ---------------------------------------------------------------------------
+
 
 @image_environment
 @pytest.mark.mpl_image_compare(filename="fig1_chain.png", **MPL_COMPARE)
@@ -167,8 +183,9 @@ def test_sample_size_chain_image(ref):
 @image_environment
 @pytest.mark.mpl_image_compare(filename="sample_size_hallway.png", **MPL_COMPARE)
 def test_sample_size_hallway_image(ref):
-    return plot_sample_size(ref.curves, "hallway", reference=HALLWAY_REFERENCE,
-                            reference_label="model-based solvers")
+    return plot_sample_size(
+        ref.curves, "hallway", reference=HALLWAY_REFERENCE, reference_label="model-based solvers"
+    )
 
 
 @image_environment
@@ -193,19 +210,23 @@ def test_comparison_detects_a_shifted_fig1_curve(ref, tmp_path):
     assert result["rms"] > TOLERANCE
 
 
-@pytest.mark.parametrize("version, freetype, reason", [
-    ("3.10.9", "2.6.1", None),
-    ("3.8.0", "2.6.1", None),
-    ("3.7.3", "2.6.1", "installed 3.7.3"),
-    ("3.11.0", "2.6.1", "installed 3.11.0"),
-    ("3.10.1", "2.13.2", "matplotlib uses 2.13.2"),
-])
+@pytest.mark.parametrize(
+    "version, freetype, reason",
+    [
+        ("3.10.9", "2.6.1", None),
+        ("3.8.0", "2.6.1", None),
+        ("3.7.3", "2.6.1", "installed 3.7.3"),
+        ("3.11.0", "2.6.1", "installed 3.11.0"),
+        ("3.10.1", "2.13.2", "matplotlib uses 2.13.2"),
+    ],
+)
 def test_image_tests_skip_outside_the_baseline_environment(version, freetype, reason):
     problem = _image_environment_problem(version, freetype)
     assert (problem is None) if reason is None else (reason in problem)
 
 
 # -- figure content ----------------------------------------------------------------------------
+
 
 def _legend_texts(ax) -> list[str]:
     legend = ax.get_legend()
@@ -225,7 +246,9 @@ def _horizontal_lines(ax, linestyle):
 def test_fig1_draws_mean_band_and_optimum(ref):
     fig = ref.fig1()
     (ax,) = fig.axes
-    rows = ref.curves[(ref.curves["env"] == "chain") & (ref.curves["m"] == ref.m_fig1)].sort_values("iteration")
+    rows = ref.curves[(ref.curves["env"] == "chain") & (ref.curves["m"] == ref.m_fig1)].sort_values(
+        "iteration"
+    )
     mean_lines = [l for l in ax.get_lines() if len(l.get_xdata()) == len(rows)]
     assert len(mean_lines) == 1
     np.testing.assert_array_equal(mean_lines[0].get_xdata(), rows["iteration"].to_numpy(float))
@@ -248,7 +271,9 @@ def test_fig1_draws_mean_band_and_optimum(ref):
 def test_fig2_draws_thick_mean_and_every_small_m_run(ref):
     fig = ref.fig2()
     (ax,) = fig.axes
-    rows = ref.curves[(ref.curves["env"] == "hallway") & (ref.curves["m"] == ref.m_thick)].sort_values("iteration")
+    rows = ref.curves[(ref.curves["env"] == "hallway") & (ref.curves["m"] == ref.m_thick)].sort_values(
+        "iteration"
+    )
     (container,) = [c for c in ax.containers if isinstance(c, ErrorbarContainer)]
     thick, _caps, (bars,) = container.lines
     np.testing.assert_array_equal(thick.get_ydata(), rows["mean"].to_numpy(float))
@@ -261,7 +286,9 @@ def test_fig2_draws_thick_mean_and_every_small_m_run(ref):
     dashed = [l for l in ax.get_lines() if l.get_linestyle() == "--"]
     assert len(dashed) == small["seed"].nunique()
     drawn = sorted(tuple(l.get_ydata()) for l in dashed)
-    expected = sorted(tuple(g.sort_values("iteration")["value"].to_numpy(float)) for _, g in small.groupby("seed"))
+    expected = sorted(
+        tuple(g.sort_values("iteration")["value"].to_numpy(float)) for _, g in small.groupby("seed")
+    )
     assert drawn == expected
     assert all(thick.get_linewidth() > l.get_linewidth() for l in dashed)
     assert _horizontal_lines(ax, ":") == [HALLWAY_REFERENCE]
@@ -315,13 +342,16 @@ def test_policy_heatmap_shows_each_action_table():
     _close(fig)
 
 
-@pytest.mark.parametrize("policies, inputs, actions, message", [
-    (np.full((2, 3), 0.5), ["x"] * 3, ["a", "b"], r"shape \(K, n_inputs, A\)"),
-    (np.full((2, 3, 2), 0.5), ["x", "y"], ["a", "b"], "input_names: expected 3"),
-    (np.full((2, 3, 2), 0.5), ["x", "y", "z"], ["a"], "action_names: expected 2"),
-    (np.full((2, 3, 2), 0.4), ["x", "y", "z"], ["a", "b"], r"policies\[0, 0, :\] sums to 0.8"),
-    (np.array([[[1.5, -0.5]]]), ["x"], ["a", "b"], r"policies\[0, 0, 0\] = 1.5 is not a probability"),
-])
+@pytest.mark.parametrize(
+    "policies, inputs, actions, message",
+    [
+        (np.full((2, 3), 0.5), ["x"] * 3, ["a", "b"], r"shape \(K, n_inputs, A\)"),
+        (np.full((2, 3, 2), 0.5), ["x", "y"], ["a", "b"], "input_names: expected 3"),
+        (np.full((2, 3, 2), 0.5), ["x", "y", "z"], ["a"], "action_names: expected 2"),
+        (np.full((2, 3, 2), 0.4), ["x", "y", "z"], ["a", "b"], r"policies\[0, 0, :\] sums to 0.8"),
+        (np.array([[[1.5, -0.5]]]), ["x"], ["a", "b"], r"policies\[0, 0, 0\] = 1.5 is not a probability"),
+    ],
+)
 def test_policy_heatmap_rejects_bad_input(policies, inputs, actions, message):
     with pytest.raises(ValueError, match=message):
         plot_policy_heatmap(policies, inputs, actions)
@@ -349,13 +379,17 @@ def test_style_fonts_are_matplotlibs_bundled_dejavu():
     with plt.style.context(STYLE_PATH, after_reset=True):
         assert matplotlib.rcParams["text.hinting"] == "none"
         assert matplotlib.rcParams["mathtext.fontset"] == "dejavusans"
-        path = Path(fm.findfont(fm.FontProperties(family=matplotlib.rcParams["font.family"]),
-                                fallback_to_default=False))
+        path = Path(
+            fm.findfont(
+                fm.FontProperties(family=matplotlib.rcParams["font.family"]), fallback_to_default=False
+            )
+        )
     assert path.name == "DejaVuSans.ttf"
     assert Path(matplotlib.get_data_path()) in path.parents
 
 
 # -- errors in the tables -------------------------------------------------------------------------
+
 
 def test_missing_column_is_named(ref):
     with pytest.raises(ValueError, match=r"curves: missing column\(s\) std"):
@@ -385,6 +419,7 @@ def test_non_finite_values_are_rejected(ref):
 
 # -- aggregation ---------------------------------------------------------------------------------
 
+
 def test_single_seed_has_nan_std_and_still_plots(ref):
     one = ref.runs[(ref.runs["env"] == "chain") & (ref.runs["seed"] == ref.runs["seed"].min())]
     curves = learning_curves(one)
@@ -395,6 +430,7 @@ def test_single_seed_has_nan_std_and_still_plots(ref):
 
 
 # -- saving -----------------------------------------------------------------------------------------
+
 
 def test_save_figure_is_byte_deterministic_and_atomic(ref, tmp_path):
     fig = ref.fig1()
@@ -409,6 +445,7 @@ def test_save_figure_is_byte_deterministic_and_atomic(ref, tmp_path):
     png = a[1].read_bytes()
     assert png.startswith(b"\x89PNG") and b"Software" not in png and b"matplotlib" not in png.lower()
     from PIL import Image
+
     with Image.open(a[1]) as im:
         assert im.size == (round(5.0 * DPI), round(3.4 * DPI))  # style figsize x DPI
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.pdf", "a.png", "b.pdf", "b.png"]
@@ -418,8 +455,8 @@ def test_save_figure_is_byte_deterministic_and_atomic(ref, tmp_path):
 
 _SUBPROCESS_SAVE = """
 import sys, pandas as pd
-from saem_repro.aggregate import learning_curves
-from saem_repro.plotting import plot_sample_size, save_figure
+from saem_repro.analysis.aggregate import learning_curves
+from saem_repro.analysis.plotting import plot_sample_size, save_figure
 runs = pd.read_csv(sys.argv[1])
 save_figure(plot_sample_size(learning_curves(runs), "chain", reference=1.0), sys.argv[2])
 """
@@ -428,8 +465,7 @@ save_figure(plot_sample_size(learning_curves(runs), "chain", reference=1.0), sys
 def test_save_figure_identical_across_processes(tmp_path):
     """Different hash seeds (set and dict order) and a hostile matplotlibrc give the same bytes."""
     rc_file = tmp_path / "matplotlibrc"
-    rc_file.write_text("font.family: serif\ntext.hinting: auto\n"
-                                          "savefig.dpi: 72\nlines.linewidth: 4\n")
+    rc_file.write_text("font.family: serif\ntext.hinting: auto\nsavefig.dpi: 72\nlines.linewidth: 4\n")
     outputs = []
     for i, (hash_seed, rc) in enumerate([("1", None), ("2", rc_file)]):
         env = dict(os.environ, PYTHONHASHSEED=hash_seed, MPLBACKEND="Agg")
@@ -437,14 +473,19 @@ def test_save_figure_identical_across_processes(tmp_path):
         if rc is not None:
             env["MATPLOTLIBRC"] = str(rc)
         stem = tmp_path / f"p{i}"
-        subprocess.run([sys.executable, "-c", _SUBPROCESS_SAVE, str(REFERENCE_CSV), str(stem)],
-                       check=True, env=env, timeout=120)
+        subprocess.run(
+            [sys.executable, "-c", _SUBPROCESS_SAVE, str(REFERENCE_CSV), str(stem)],
+            check=True,
+            env=env,
+            timeout=120,
+        )
         outputs.append([(stem.parent / (stem.name + s)).read_bytes() for s in (".pdf", ".png")])
     assert outputs[0][0] == outputs[1][0], "PDF differs between processes"
     assert outputs[0][1] == outputs[1][1], "PNG differs between processes"
 
 
 # -- the committed reference data ---------------------------------------------------------------
+
 
 def test_reference_data_keeps_the_runs_contract(ref):
     gen.check_runs(ref.runs)
@@ -459,8 +500,9 @@ def test_reference_values_are_exact_policy_values(ref):
     for env in ("chain", "hallway"):
         model = gen.MODELS[env]()
         start = ref.runs.loc[(ref.runs["env"] == env) & (ref.runs["iteration"] == 0), "value"]
-        np.testing.assert_allclose(start.to_numpy(float), policy_value(model, model.uniform_policy()),
-                                   rtol=1e-9, err_msg=env)
+        np.testing.assert_allclose(
+            start.to_numpy(float), policy_value(model, model.uniform_policy()), rtol=1e-9, err_msg=env
+        )
     assert ref.runs.loc[ref.runs["env"] == "chain", "value"].max() <= ref.v_star * (1 + 1e-9)
 
 

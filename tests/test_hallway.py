@@ -20,17 +20,29 @@ from itertools import product
 
 import numpy as np
 import pytest
-
 from conftest import shared_file
+
 from saem_repro.models.hallway import (
-    ACTION_NAMES, CELLS, GOAL_CELL, GOAL_OBSERVATION, GOAL_STATES, HALLWAY_MAP,
-    LANDMARK_STATES, N_WALL_OBSERVATIONS, P_OPEN_SEEN, P_WALL_SEEN, STATE_COL,
-    STATE_HEADING, STATE_ROW, hallway, state_cell_heading, state_index,
+    ACTION_NAMES,
+    CELLS,
+    GOAL_CELL,
+    GOAL_OBSERVATION,
+    GOAL_STATES,
+    HALLWAY_MAP,
+    LANDMARK_STATES,
+    N_WALL_OBSERVATIONS,
+    P_OPEN_SEEN,
+    P_WALL_SEEN,
+    STATE_COL,
+    STATE_HEADING,
+    STATE_ROW,
+    hallway,
+    state_cell_heading,
+    state_index,
 )
 
-
-PRINT_STEP = 1e-6        # the file's last printed decimal
-FLOAT_SLACK = 1e-12      # binary representation of decimal values like 0.000449
+PRINT_STEP = 1e-6  # the file's last printed decimal
+FLOAT_SLACK = 1e-12  # binary representation of decimal values like 0.000449
 N, E, S, W = range(4)
 STAY, FORWARD, RIGHT, AROUND, LEFT = range(5)
 
@@ -130,9 +142,11 @@ def test_motion_stays_on_map(model):
 
 def test_turn_actions_are_rotation_invariant(model):
     """Turn probabilities depend only on the relative heading change (0.7/0.1, 0.6/0.15/0.1)."""
-    expected = {RIGHT: {0: 0.1, 1: 0.7, 2: 0.1, 3: 0.1},
-                AROUND: {0: 0.1, 1: 0.15, 2: 0.6, 3: 0.15},
-                LEFT: {0: 0.1, 1: 0.1, 2: 0.1, 3: 0.7}}
+    expected = {
+        RIGHT: {0: 0.1, 1: 0.7, 2: 0.1, 3: 0.1},
+        AROUND: {0: 0.1, 1: 0.15, 2: 0.6, 3: 0.15},
+        LEFT: {0: 0.1, 1: 0.1, 2: 0.1, 3: 0.7},
+    }
     for a, dist in expected.items():
         for s in range(56):
             cell, h = divmod(s, 4)
@@ -142,16 +156,19 @@ def test_turn_actions_are_rotation_invariant(model):
 
 def test_forward_worked_examples(model):
     """Forward rows worked out by hand from the documented manoeuvres and the map."""
+
     def row(cell, h):
-        return {model.state_names[j]: p for j, p in enumerate(model.P[FORWARD, state_index(cell, h)])
-                if p > 0}
+        return {
+            model.state_names[j]: p for j, p in enumerate(model.P[FORWARD, state_index(cell, h)]) if p > 0
+        }
 
     # c1 facing E: ahead 0.8; sideways slips hit the N/S walls and join "nothing" (0.05);
     # the backward step into c0 splits into keep-heading and face-back halves.
     assert row(1, E) == pytest.approx({"c2-E": 0.8, "c1-E": 0.15, "c0-E": 0.025, "c0-W": 0.025})
     # c2 facing N (above room c11): ahead blocked; slips end facing the slip direction.
     assert row(2, N) == pytest.approx(
-        {"c2-N": 0.85, "c1-W": 0.05, "c3-E": 0.05, "c11-N": 0.025, "c11-S": 0.025})
+        {"c2-N": 0.85, "c1-W": 0.05, "c3-E": 0.05, "c11-N": 0.025, "c11-S": 0.025}
+    )
     # Inside a room facing E: only the left slip (north, into the hallway) is possible.
     assert row(11, E) == pytest.approx({"c11-E": 0.95, "c2-N": 0.05})
     # Dead end c0 facing W: everything is blocked except the backward step.
@@ -167,7 +184,7 @@ def test_wall_sensors_are_independent_and_rotate_with_heading(model):
             continue
         r, c, h = state_cell_heading(s)
         assert O[s, N_WALL_OBSERVATIONS:].sum() == 0
-        for bit, rel in enumerate((0, 1, 2, 3)):            # F, R, B, L
+        for bit, rel in enumerate((0, 1, 2, 3)):  # F, R, B, L
             dr, dc = ((-1, 0), (0, 1), (1, 0), (0, -1))[(h + rel) % 4]
             wall = not free(r + dr, c + dc)
             says_wall = (codes >> (3 - bit)) & 1 == 1
@@ -175,8 +192,10 @@ def test_wall_sensors_are_independent_and_rotate_with_heading(model):
             expect = P_WALL_SEEN if wall else 1 - P_OPEN_SEEN
             assert marginal == pytest.approx(expect, abs=1e-12), (s, "FRBL"[bit])
         # Independence: every joint reading is the product of the per-sensor probabilities.
-        truth = [not free(r + dr, c + dc) for dr, dc in
-                 (((-1, 0), (0, 1), (1, 0), (0, -1))[(h + k) % 4] for k in range(4))]
+        truth = [
+            not free(r + dr, c + dc)
+            for dr, dc in (((-1, 0), (0, 1), (1, 0), (0, -1))[(h + k) % 4] for k in range(4))
+        ]
         for code in codes:
             p = 1.0
             for bit in range(4):
@@ -185,7 +204,7 @@ def test_wall_sensors_are_independent_and_rotate_with_heading(model):
             assert O[s, code] == pytest.approx(p, abs=1e-15), (s, int(code))
     # c0 facing N: walls ahead, behind, left; opening right -> "F-BL" = 11.
     assert model.observation_names[11] == "walls_F-BL"
-    assert O[state_index(0, N), 11] == pytest.approx(0.9 ** 3 * 0.95, abs=1e-15)
+    assert O[state_index(0, N), 11] == pytest.approx(0.9**3 * 0.95, abs=1e-15)
 
 
 def test_landmarks_and_goal_observation(model):

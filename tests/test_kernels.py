@@ -1,12 +1,12 @@
-"""The Numba SAEM kernels (:mod:`saem_repro.kernels` through :mod:`saem_repro.sampler`).
+"""The Numba SAEM kernels (:mod:`saem_repro.sampling.kernels` through :mod:`saem_repro.sampling.sampler`).
 
 * the statistic of eq. 38 (and eqs. 33-34, 15-16) equals the O(T^2) pure-Python
   definition on the very same trajectories, for the chain MDP and the Hallway POMDP;
-* its Monte Carlo mean matches the exact expectation of :mod:`saem_repro.expected_statistic`;
+* its Monte Carlo mean matches the exact expectation of :mod:`saem_repro.oracles.expected_statistic`;
 * the sampled starts, observations, actions, transitions and lengths follow the model;
 * the RNG streams, their documented consumption order (``uniforms_used``), determinism
   across keys and thread counts, the alias tables, and argument validation;
-* :func:`saem_repro.sampler.warm_jit` and its CLI.
+* :func:`saem_repro.warm_jit.warm_jit` and its CLI.
 """
 
 from __future__ import annotations
@@ -23,13 +23,14 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from saem_repro import kernels
 from saem_repro.cli import main
-from saem_repro.expected_statistic import expected_statistic
 from saem_repro.models import chain, hallway
 from saem_repro.models.tabular import TabularModel
-from saem_repro.reference import reference_statistic
-from saem_repro.sampler import SaemSampler, iteration_key, warm_jit
+from saem_repro.oracles.expected_statistic import expected_statistic
+from saem_repro.oracles.reference import reference_statistic
+from saem_repro.sampling import kernels
+from saem_repro.sampling.sampler import SaemSampler, iteration_key
+from saem_repro.warm_jit import warm_jit
 
 CHAIN = chain()
 HALLWAY = hallway()
@@ -93,13 +94,23 @@ def test_statistic_equals_reference_on_same_trajectories(name, case):
     # The terminal variant costs O(T) there but needs many trajectories to see a final
     # reward in Hallway.
     m = {"finite": 300, "terminal": 3000}.get(
-        variant, int(np.clip(1e6 * (1 - sampler.delta) ** 2 / 2, 20, 300)))
+        variant, int(np.clip(1e6 * (1 - sampler.delta) ** 2 / 2, 20, 300))
+    )
     key = iteration_key(11, 3)
 
     result = sampler.statistic(policy, m, key)
     trajectories = sampler.sample_trajectories(policy, m, key)
-    ref = np.array(reference_statistic(trajectories, sampler.n_inputs, sampler.n_actions, variant,
-                                       sampler.gamma, delta=sampler.delta, horizon=sampler.horizon))
+    ref = np.array(
+        reference_statistic(
+            trajectories,
+            sampler.n_inputs,
+            sampler.n_actions,
+            variant,
+            sampler.gamma,
+            delta=sampler.delta,
+            horizon=sampler.horizon,
+        )
+    )
     assert result.S.shape == (model.n_policy_inputs, model.n_actions)
     assert ref.sum() > 0  # some trajectory saw a reward: the comparison is not vacuous
     np.testing.assert_allclose(result.S, ref, rtol=1e-12, atol=0)
@@ -117,7 +128,9 @@ def test_statistic_equals_reference_on_same_trajectories(name, case):
         if not model.is_pomdp:
             # MDP inputs are states, so r_t = R01[u_t, s_t, s_{t+1}] is checkable for t < T.
             r01 = model.scaled_rewards()
-            np.testing.assert_array_equal(tr.rewards[:-1], r01[tr.actions[:-1], tr.inputs[:-1], tr.inputs[1:]])
+            np.testing.assert_array_equal(
+                tr.rewards[:-1], r01[tr.actions[:-1], tr.inputs[:-1], tr.inputs[1:]]
+            )
 
 
 def test_trajectories_of_a_call_are_a_prefix_of_a_larger_call():
@@ -186,14 +199,17 @@ def test_monte_carlo_mean_matches_expected_statistic(name, case, one_thread):
     bad = tested & (np.abs(mean - exact.S) > bound)
     assert not bad.any(), (
         f"{int(bad.sum())} entries off, e.g. {np.argwhere(bad)[0]}: "
-        f"mean {mean[bad][0]:.6g} exact {exact.S[bad][0]:.6g} se {se[bad][0]:.3g}")
+        f"mean {mean[bad][0]:.6g} exact {exact.S[bad][0]:.6g} se {se[bad][0]:.3g}"
+    )
     never = exact.S <= exact.truncation_bound
     assert np.all(samples[:, never] == 0.0)
     assert np.all(exact.S[(samples > 0).any(axis=0)] > 0)
-    print(f"{name} {case}: {int(tested.sum())} of {tested.size} entries tested, "
-          f"mass {exact.S[tested].sum() / exact.S.sum():.3f}, max z "
-          f"{np.max(np.abs(mean - exact.S)[tested] / se[tested]):.2f}, "
-          f"median relative SE {np.median(se[tested] / exact.S[tested]):.3g}")
+    print(
+        f"{name} {case}: {int(tested.sum())} of {tested.size} entries tested, "
+        f"mass {exact.S[tested].sum() / exact.S.sum():.3f}, max z "
+        f"{np.max(np.abs(mean - exact.S)[tested] / se[tested]):.2f}, "
+        f"median relative SE {np.median(se[tested] / exact.S[tested]):.3g}"
+    )
 
 
 # ------------------------------------------------------------------------------------------
@@ -282,7 +298,9 @@ def test_length_distribution_is_geometric(variant, delta):
     scipy's geometric distribution with success probability ``1 - p``."""
     sampler = SaemSampler(CHAIN, variant=variant, delta=delta)
     p = sampler.delta
-    lengths = np.array([len(tr.inputs) for tr in sampler.sample_trajectories(CHAIN.uniform_policy(), 20000, 9)])
+    lengths = np.array(
+        [len(tr.inputs) for tr in sampler.sample_trajectories(CHAIN.uniform_policy(), 20000, 9)]
+    )
     T = lengths - 1
     law = stats.geom(1.0 - p, loc=-1)
     # 40 bins of roughly equal probability: edges at the law's quantiles.
@@ -313,8 +331,11 @@ def test_uniforms_range_moments_and_independence():
 
     # Neighbouring trajectory indices, neighbouring keys (one bit apart), and lag 1 within
     # a stream: |corr| < 5 / sqrt(n) (the SE of a correlation of independent variables).
-    others = [kernels.uniforms_kernel(key, 1, n), kernels.uniforms_kernel(key, 2, n),
-              kernels.uniforms_kernel(key ^ np.uint64(1), 0, n)]
+    others = [
+        kernels.uniforms_kernel(key, 1, n),
+        kernels.uniforms_kernel(key, 2, n),
+        kernels.uniforms_kernel(key ^ np.uint64(1), 0, n),
+    ]
     limit = 5 / math.sqrt(n)
     for v in others:
         assert not np.array_equal(u, v)
@@ -369,11 +390,17 @@ def replay(sampler: SaemSampler, policy, key: int, i: int):
     return inputs, actions, rewards, used
 
 
-@pytest.mark.parametrize("name, variant, kwargs", [
-    ("chain", "infinite", {}), ("chain", "finite", {"horizon": 4}), ("chain", "terminal", {}),
-    ("hallway", "infinite", {"delta": 0.99}), ("hallway", "finite", {"horizon": 4}),
-    ("hallway", "terminal", {}),
-])
+@pytest.mark.parametrize(
+    "name, variant, kwargs",
+    [
+        ("chain", "infinite", {}),
+        ("chain", "finite", {"horizon": 4}),
+        ("chain", "terminal", {}),
+        ("hallway", "infinite", {"delta": 0.99}),
+        ("hallway", "finite", {"horizon": 4}),
+        ("hallway", "terminal", {}),
+    ],
+)
 def test_uniforms_used_counts_the_draws_in_documented_order(name, variant, kwargs):
     model = MODELS[name]
     sampler = SaemSampler(model, variant=variant, **kwargs)
@@ -402,7 +429,12 @@ def _determinism_cases():
         ("chain-infinite", SaemSampler(CHAIN), random_policy(CHAIN, rng), 3000),
         ("chain-terminal", SaemSampler(CHAIN, variant="terminal"), random_policy(CHAIN, rng), 3000),
         ("hallway-infinite", SaemSampler(HALLWAY, delta=0.99), random_policy(HALLWAY, rng), 3000),
-        ("hallway-finite", SaemSampler(HALLWAY, variant="finite", horizon=30), random_policy(HALLWAY, rng), 3000),
+        (
+            "hallway-finite",
+            SaemSampler(HALLWAY, variant="finite", horizon=30),
+            random_policy(HALLWAY, rng),
+            3000,
+        ),
     ]
 
 
@@ -449,8 +481,14 @@ def test_bit_identical_for_numba_num_threads_1_and_2_subprocesses():
     procs = {}
     for threads in ("1", "2"):
         env = dict(os.environ, NUMBA_NUM_THREADS=threads)
-        procs[threads] = subprocess.Popen([sys.executable, "-c", _SUBPROCESS], cwd=root, env=env,
-                                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        procs[threads] = subprocess.Popen(
+            [sys.executable, "-c", _SUBPROCESS],
+            cwd=root,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
     outputs = {}
     for threads, proc in procs.items():
         out, err = proc.communicate(timeout=120)
@@ -465,8 +503,14 @@ def test_bit_identical_for_numba_num_threads_1_and_2_subprocesses():
 # Alias tables
 # ------------------------------------------------------------------------------------------
 def _random_rows(rng: np.random.Generator):
-    rows = [np.array([3.7]), np.array([1e-300]), np.ones(7), np.array([1.0, 1e-15]),
-            np.array([1e-12, 5.0, 1e-12, 2.0]), np.array([0.5, 0.5])]
+    rows = [
+        np.array([3.7]),
+        np.array([1e-300]),
+        np.ones(7),
+        np.array([1.0, 1e-15]),
+        np.array([1e-12, 5.0, 1e-12, 2.0]),
+        np.array([0.5, 0.5]),
+    ]
     for _ in range(40):
         n = int(rng.integers(1, 13))
         row = rng.exponential(size=n) * 10.0 ** rng.uniform(-3, 3)  # any positive scale
@@ -499,17 +543,26 @@ def test_alias_draw_frequencies_on_a_uniform_grid():
     """On the grid ``u = (k + 1/2) / N`` each column gets ``N/width`` points and its
     threshold splits them, so frequencies equal the probabilities to within ``width / N``;
     zero-probability outcomes (and the padding of narrower rows) are never drawn."""
-    from saem_repro.sampler import _alias_table
+    from saem_repro.sampling.sampler import _alias_table
 
-    rows = np.array([[0.25, 0.0, 0.75, 0.0, 0.0, 0.0],
-                     [0.05, 0.3, 1e-9, 0.0, 0.15, 0.5]])
+    rows = np.array([[0.25, 0.0, 0.75, 0.0, 0.0, 0.0], [0.05, 0.3, 1e-9, 0.0, 0.15, 0.5]])
     table = _alias_table("test", rows)
     assert table.width == 5
     N = 20_000
     for r, row in enumerate(rows):
-        picks = np.array([kernels.alias_draw(table.threshold, table.outcome, table.alternative,
-                                             r * table.width, table.width, (k + 0.5) / N)
-                          for k in range(N)])
+        picks = np.array(
+            [
+                kernels.alias_draw(
+                    table.threshold,
+                    table.outcome,
+                    table.alternative,
+                    r * table.width,
+                    table.width,
+                    (k + 0.5) / N,
+                )
+                for k in range(N)
+            ]
+        )
         freq = np.bincount(picks, minlength=row.size) / N
         assert np.all(freq[row == 0] == 0)
         np.testing.assert_allclose(freq, row / row.sum(), rtol=0, atol=table.width / N)
@@ -526,9 +579,13 @@ def _bad_policies():
     not_one[2] = [0.5, 0.4]
     nan = pi.copy()
     nan[0, 1] = np.nan
-    return [(pi[:4], "policy: expected shape"), (pi.T, "policy: expected shape"),
-            (negative, r"policy\[1, 1\] .* negative"), (not_one, "policy row 2 sums to"),
-            (nan, r"policy\[0, 1\].*not finite")]
+    return [
+        (pi[:4], "policy: expected shape"),
+        (pi.T, "policy: expected shape"),
+        (negative, r"policy\[1, 1\] .* negative"),
+        (not_one, "policy row 2 sums to"),
+        (nan, r"policy\[0, 1\].*not finite"),
+    ]
 
 
 @pytest.mark.parametrize("policy, match", _bad_policies())
@@ -556,20 +613,23 @@ def test_largest_key_is_accepted():
     assert SaemSampler(CHAIN).statistic(CHAIN.uniform_policy(), 3, 2**64 - 1).n_trajectories == 3
 
 
-@pytest.mark.parametrize("kwargs, exc, match", [
-    ({"delta": 0.5}, ValueError, "^delta: "),  # below gamma = 0.99
-    ({"delta": 1.0}, ValueError, "^delta: "),
-    ({"delta": float("nan")}, ValueError, "^delta: "),
-    ({"delta": True}, ValueError, "^delta: "),
-    ({"variant": "terminal", "delta": 0.995}, ValueError, "^delta: "),
-    ({"variant": "finite", "horizon": 5, "delta": 0.995}, ValueError, "^delta: "),
-    ({"variant": "finite"}, ValueError, "^horizon: "),
-    ({"variant": "finite", "horizon": 0}, ValueError, "^horizon: "),
-    ({"variant": "finite", "horizon": 2.5}, ValueError, "^horizon: "),
-    ({"horizon": 5}, ValueError, "^horizon: "),
-    ({"variant": "terminal", "horizon": 5}, ValueError, "^horizon: "),
-    ({"variant": "episodic"}, ValueError, "^variant: "),
-])
+@pytest.mark.parametrize(
+    "kwargs, exc, match",
+    [
+        ({"delta": 0.5}, ValueError, "^delta: "),  # below gamma = 0.99
+        ({"delta": 1.0}, ValueError, "^delta: "),
+        ({"delta": float("nan")}, ValueError, "^delta: "),
+        ({"delta": True}, ValueError, "^delta: "),
+        ({"variant": "terminal", "delta": 0.995}, ValueError, "^delta: "),
+        ({"variant": "finite", "horizon": 5, "delta": 0.995}, ValueError, "^delta: "),
+        ({"variant": "finite"}, ValueError, "^horizon: "),
+        ({"variant": "finite", "horizon": 0}, ValueError, "^horizon: "),
+        ({"variant": "finite", "horizon": 2.5}, ValueError, "^horizon: "),
+        ({"horizon": 5}, ValueError, "^horizon: "),
+        ({"variant": "terminal", "horizon": 5}, ValueError, "^horizon: "),
+        ({"variant": "episodic"}, ValueError, "^variant: "),
+    ],
+)
 def test_bad_sampler_arguments(kwargs, exc, match):
     with pytest.raises(exc, match=match):
         SaemSampler(CHAIN, **kwargs)
@@ -584,8 +644,15 @@ def test_model_must_be_tabular():
 # warm_jit
 # ------------------------------------------------------------------------------------------
 def _check_report(report: pd.DataFrame) -> None:
-    assert list(report.columns) == ["kernel", "model", "variant", "seconds", "cache_hits",
-                                    "cache_misses", "source"]
+    assert list(report.columns) == [
+        "kernel",
+        "model",
+        "variant",
+        "seconds",
+        "cache_hits",
+        "cache_misses",
+        "source",
+    ]
     keys = set(zip(report["kernel"], report["model"].fillna(""), report["variant"].fillna("")))
     for model in ("chain", "hallway"):
         for variant in ("infinite", "finite", "terminal"):
@@ -593,8 +660,9 @@ def _check_report(report: pd.DataFrame) -> None:
         assert ("sample_trajectories", model, "infinite") in keys
         assert ("evaluation", model, "") in keys
     assert (report["seconds"] >= 0).all()
-    expected_source = np.where(report["cache_misses"] > 0, "compiled",
-                               np.where(report["cache_hits"] > 0, "cache", "none"))
+    expected_source = np.where(
+        report["cache_misses"] > 0, "compiled", np.where(report["cache_hits"] > 0, "cache", "none")
+    )
     assert list(report["source"]) == list(expected_source)
 
 
@@ -603,8 +671,13 @@ def test_warm_jit_in_a_fresh_process_loads_or_compiles(tmp_path):
     cache or compile; the CLI writes the same table as TSV (atomically: no temporary left)."""
     out = tmp_path / "jit" / "compile.tsv"
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    proc = subprocess.run([sys.executable, "-m", "saem_repro", "warm-jit", "--out", str(out)], cwd=root,
-                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-m", "saem_repro", "warm-jit", "--out", str(out)],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     report = pd.read_csv(out, sep="\t", keep_default_na=False)
     _check_report(report)
@@ -626,8 +699,15 @@ def test_warm_jit_in_process_after_use_needs_nothing_new():
 def test_warm_jit_cli_prints_the_table(capsys):
     assert main(["warm-jit"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].split("\t") == ["kernel", "model", "variant", "seconds", "cache_hits",
-                                    "cache_misses", "source"]
+    assert lines[0].split("\t") == [
+        "kernel",
+        "model",
+        "variant",
+        "seconds",
+        "cache_hits",
+        "cache_misses",
+        "source",
+    ]
     assert len(lines) == 1 + 17  # header + one row per (kernel, model, variant) of warm_jit
 
 

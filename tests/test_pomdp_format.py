@@ -6,6 +6,7 @@ import re
 
 import numpy as np
 import pytest
+from conftest import shared_file
 
 from saem_repro.models.chain import chain
 from saem_repro.models.pomdp_format import (
@@ -17,18 +18,10 @@ from saem_repro.models.pomdp_format import (
 )
 from saem_repro.models.tabular import ROW_SUM_ATOL, TabularModel
 
-from conftest import shared_file
-
-
 # 3 named states, 2 actions, 2 observations; lines 1-5.
-PRE3 = ("discount: 0.9\n"
-        "values: reward\n"
-        "states: a b c\n"
-        "actions: go stay\n"
-        "observations: x y\n")
+PRE3 = "discount: 0.9\nvalues: reward\nstates: a b c\nactions: go stay\nobservations: x y\n"
 # Minimal valid parameters for PRE3.
 BODY3 = "T: *\nidentity\nO: *\nuniform\n"
-
 
 
 def assert_same_model(m1: TabularModel, m2: TabularModel, names: bool = True) -> None:
@@ -46,8 +39,10 @@ def assert_same_model(m1: TabularModel, m2: TabularModel, names: bool = True) ->
 
 # -- preamble ---------------------------------------------------------------------------------
 def test_preamble_counts_names_and_defaults():
-    m = parse_pomdp("# header comment\ndiscount: 0.75\nstates: 3\nactions: north south\n"
-                    "observations: 2\nT: *\nuniform\nO: *\nuniform\n")
+    m = parse_pomdp(
+        "# header comment\ndiscount: 0.75\nstates: 3\nactions: north south\n"
+        "observations: 2\nT: *\nuniform\nO: *\nuniform\n"
+    )
     assert (m.n_states, m.n_actions, m.n_observations) == (3, 2, 2)
     assert m.discount == 0.75
     assert m.state_names == ("0", "1", "2")
@@ -60,14 +55,20 @@ def test_preamble_counts_names_and_defaults():
 
 
 def test_preamble_in_any_order_and_filename_gives_name():
-    m = parse_pomdp("observations: 2\nactions: 1\nstates: 2\ndiscount: 0.5\n" + "T: *\nidentity\nO: *\nidentity\n",
-                    filename="some/dir/toy.pomdp")
+    m = parse_pomdp(
+        "observations: 2\nactions: 1\nstates: 2\ndiscount: 0.5\n" + "T: *\nidentity\nO: *\nidentity\n",
+        filename="some/dir/toy.pomdp",
+    )
     assert m.name == "toy"
     np.testing.assert_array_equal(m.O[0], np.eye(2))
 
 
 def test_values_cost_negates_rewards():
-    text = PRE3.replace("values: reward", "values: cost") + BODY3 + "R: go : a : b : * 2.5\nR: stay : * : * : * 1\n"
+    text = (
+        PRE3.replace("values: reward", "values: cost")
+        + BODY3
+        + "R: go : a : b : * 2.5\nR: stay : * : * : * 1\n"
+    )
     m = parse_pomdp(text)
     expected = np.zeros((2, 3, 3))
     expected[0, 0, 1] = -2.5
@@ -77,18 +78,21 @@ def test_values_cost_negates_rewards():
 
 
 # -- start ------------------------------------------------------------------------------------
-@pytest.mark.parametrize("start, expected", [
-    ("start: 0.25 0.75 0.0", [0.25, 0.75, 0.0]),
-    ("start:\n0.25\n0.75 # continued on the next lines\n0", [0.25, 0.75, 0.0]),
-    ("start: uniform", [1 / 3, 1 / 3, 1 / 3]),
-    ("start: b", [0.0, 1.0, 0.0]),
-    ("start: 2", [0.0, 0.0, 1.0]),
-    ("start include: a c", [0.5, 0.0, 0.5]),
-    ("start include: 0 c", [0.5, 0.0, 0.5]),
-    ("start exclude: b", [0.5, 0.0, 0.5]),
-    ("start exclude: 0", [0.0, 0.5, 0.5]),
-    ("", [1 / 3, 1 / 3, 1 / 3]),
-])
+@pytest.mark.parametrize(
+    "start, expected",
+    [
+        ("start: 0.25 0.75 0.0", [0.25, 0.75, 0.0]),
+        ("start:\n0.25\n0.75 # continued on the next lines\n0", [0.25, 0.75, 0.0]),
+        ("start: uniform", [1 / 3, 1 / 3, 1 / 3]),
+        ("start: b", [0.0, 1.0, 0.0]),
+        ("start: 2", [0.0, 0.0, 1.0]),
+        ("start include: a c", [0.5, 0.0, 0.5]),
+        ("start include: 0 c", [0.5, 0.0, 0.5]),
+        ("start exclude: b", [0.5, 0.0, 0.5]),
+        ("start exclude: 0", [0.0, 0.5, 0.5]),
+        ("", [1 / 3, 1 / 3, 1 / 3]),
+    ],
+)
 def test_start_forms(start, expected):
     m = parse_pomdp(PRE3 + start + "\n" + BODY3)
     np.testing.assert_array_equal(m.start, np.array(expected))
@@ -97,16 +101,17 @@ def test_start_forms(start, expected):
 # -- T ----------------------------------------------------------------------------------------
 def test_transition_single_row_and_matrix_forms():
     text = PRE3 + (
-        "T: go\n"                      # matrix form over (s, s')
+        "T: go\n"  # matrix form over (s, s')
         "0.0 1.0 0.0\n"
         "0.0 0.0 1.0\n"
         "1.0 0.0 0.0\n"
-        "T: stay : a\n"                # row form
+        "T: stay : a\n"  # row form
         "0.5 0.5 0.0\n"
-        "T: stay : b : b 1.0\n"        # single-entry form
-        "T: 1 : 2 : 0 0.2\n"           # indices instead of names
+        "T: stay : b : b 1.0\n"  # single-entry form
+        "T: 1 : 2 : 0 0.2\n"  # indices instead of names
         "T: stay : c : c 0.8\n"
-        "O: *\nuniform\n")
+        "O: *\nuniform\n"
+    )
     m = parse_pomdp(text)
     np.testing.assert_array_equal(m.P[0], [[0, 1, 0], [0, 0, 1], [1, 0, 0]])
     np.testing.assert_array_equal(m.P[1], [[0.5, 0.5, 0], [0, 1, 0], [0.2, 0, 0.8]])
@@ -120,16 +125,17 @@ def test_transition_identity_and_uniform_matrices():
 
 def test_wildcards_in_every_position_and_later_entries_overwrite():
     text = PRE3 + (
-        "T: *\nuniform\n"              # everything uniform ...
-        "T: * : a\n1.0 0.0 0.0\n"      # ... then row a for both actions ...
-        "T: go : * : c 1.0\n"          # ... column c for every row of go (rows b, c still need fixing)
+        "T: *\nuniform\n"  # everything uniform ...
+        "T: * : a\n1.0 0.0 0.0\n"  # ... then row a for both actions ...
+        "T: go : * : c 1.0\n"  # ... column c for every row of go (rows b, c still need fixing)
         "T: go : b : a 0.0\nT: go : b : b 0.0\n"
         "T: go : c : a 0.0\nT: go : c : b 0.0\n"
-        "T: go : a : c 0.0\n"          # row a of go back to a -> a
-        "T: stay : * : *\n"            # missing value: filled on the next line
-        "0.5\n"                        # every entry of stay is 0.5 (rows fixed below)
-        "T: stay\nidentity\n"          # ... and overwritten by identity
-        "O: *\nuniform\n")
+        "T: go : a : c 0.0\n"  # row a of go back to a -> a
+        "T: stay : * : *\n"  # missing value: filled on the next line
+        "0.5\n"  # every entry of stay is 0.5 (rows fixed below)
+        "T: stay\nidentity\n"  # ... and overwritten by identity
+        "O: *\nuniform\n"
+    )
     m = parse_pomdp(text)
     np.testing.assert_array_equal(m.P[0], [[1, 0, 0], [0, 0, 1], [0, 0, 1]])
     np.testing.assert_array_equal(m.P[1], np.eye(3))
@@ -137,18 +143,22 @@ def test_wildcards_in_every_position_and_later_entries_overwrite():
 
 def test_numbers_are_kept_exactly_not_renormalised():
     row = "0.3333331 0.3333333 0.3333334"  # sums to 0.9999998, inside ROW_SUM_ATOL
-    m = parse_pomdp(PRE3 + f"T: *\n{row}\n{row}\n{row}\nO: *\nuniform\nstart: 0.3333331 0.3333333 0.3333334\n")
+    m = parse_pomdp(
+        PRE3 + f"T: *\n{row}\n{row}\n{row}\nO: *\nuniform\nstart: 0.3333331 0.3333333 0.3333334\n"
+    )
     np.testing.assert_array_equal(m.P[1, 2], [0.3333331, 0.3333333, 0.3333334])
     np.testing.assert_array_equal(m.start, [0.3333331, 0.3333333, 0.3333334])
 
 
 def test_number_syntaxes_and_entries_spanning_lines():
-    text = ("discount:\n0.9 states: 2 actions: 1 observations: 2\n"  # several entries on a line
-            "T: 0 : 0\n"
-            "5e-1\n"
-            "  .5   # comment in the middle of a row\n"
-            "T: 0 : 1 :\n1 \n +1.0\n"                                  # entry split after ':'
-            "O: 0\n1. 0\n0 1.0E0\n")
+    text = (
+        "discount:\n0.9 states: 2 actions: 1 observations: 2\n"  # several entries on a line
+        "T: 0 : 0\n"
+        "5e-1\n"
+        "  .5   # comment in the middle of a row\n"
+        "T: 0 : 1 :\n1 \n +1.0\n"  # entry split after ':'
+        "O: 0\n1. 0\n0 1.0E0\n"
+    )
     m = parse_pomdp(text)
     np.testing.assert_array_equal(m.P[0], [[0.5, 0.5], [0, 1]])
     np.testing.assert_array_equal(m.O[0], np.eye(2))
@@ -158,28 +168,37 @@ def test_number_syntaxes_and_entries_spanning_lines():
 def test_observation_forms():
     text = PRE3 + (
         "T: *\nidentity\n"
-        "O: go\n0.9 0.1\n0.2 0.8\n0.5 0.5\n"   # matrix over (s', o)
-        "O: stay : *\n1.0 0.0\n"               # row form with wildcard state
-        "O: stay : c : x 0.25\n"               # single entries
-        "O: stay : c : 1 0.75\n")
+        "O: go\n0.9 0.1\n0.2 0.8\n0.5 0.5\n"  # matrix over (s', o)
+        "O: stay : *\n1.0 0.0\n"  # row form with wildcard state
+        "O: stay : c : x 0.25\n"  # single entries
+        "O: stay : c : 1 0.75\n"
+    )
     m = parse_pomdp(text)
     np.testing.assert_array_equal(m.O[0], [[0.9, 0.1], [0.2, 0.8], [0.5, 0.5]])
     np.testing.assert_array_equal(m.O[1], [[1, 0], [1, 0], [0.25, 0.75]])
-    square = parse_pomdp(PRE3.replace("observations: x y", "observations: 3") + "T: *\nidentity\nO: *\nidentity\n")
+    square = parse_pomdp(
+        PRE3.replace("observations: x y", "observations: 3") + "T: *\nidentity\nO: *\nidentity\n"
+    )
     np.testing.assert_array_equal(square.O, np.broadcast_to(np.eye(3), (2, 3, 3)))
 
 
 # -- R ----------------------------------------------------------------------------------------
 def test_reward_forms_expected_over_observation():
     obs = "O: go\n0.9 0.1\n0.2 0.8\n0.5 0.5\nO: stay\n0.6 0.4\n0.3 0.7\n1.0 0.0\n"
-    text = PRE3 + "T: *\nuniform\n" + obs + (
-        "R: * : * : * : * 1.0\n"          # background
-        "R: go : a : b : y -4\n"          # single entry with a specific observation
-        "R: go : a : c\n"                 # row over observations
-        "2 6\n"
-        "R: stay : b\n"                   # matrix over (s', o)
-        "1 2\n3 4\n5 6\n"
-        "R: * : c : * : x 10\n")           # wildcards with a specific observation
+    text = (
+        PRE3
+        + "T: *\nuniform\n"
+        + obs
+        + (
+            "R: * : * : * : * 1.0\n"  # background
+            "R: go : a : b : y -4\n"  # single entry with a specific observation
+            "R: go : a : c\n"  # row over observations
+            "2 6\n"
+            "R: stay : b\n"  # matrix over (s', o)
+            "1 2\n3 4\n5 6\n"
+            "R: * : c : * : x 10\n"
+        )
+    )  # wildcards with a specific observation
     m = parse_pomdp(text)
     # Plain-Python reference: the full reward table, then the expectation over o.
     O = m.O
@@ -332,8 +351,14 @@ def test_round_trip_chain_mdp(tmp_path):
 
 def test_round_trip_mdp_with_valid_names_keeps_names():
     P = np.array([[[0.0, 1.0], [1.0, 0.0]]])
-    mdp = TabularModel(P=P, R=np.array([[[0.0, 1.5], [-2.0, 0.0]]]), start=[1.0, 0.0], discount=0.9,
-                       state_names=("left", "right"), action_names=("flip",))
+    mdp = TabularModel(
+        P=P,
+        R=np.array([[[0.0, 1.5], [-2.0, 0.0]]]),
+        start=[1.0, 0.0],
+        discount=0.9,
+        state_names=("left", "right"),
+        action_names=("flip",),
+    )
     back = parse_pomdp(format_pomdp(mdp))
     assert back.state_names == ("left", "right") and back.observation_names == ("left", "right")
     np.testing.assert_array_equal(back.O, np.eye(2)[None])
@@ -344,17 +369,25 @@ def test_round_trip_mdp_with_valid_names_keeps_names():
 def random_model(rng: np.random.Generator, A: int, S: int, N: int) -> TabularModel:
     def stochastic(shape):
         x = rng.dirichlet(np.full(shape[-1], 0.7), size=shape[:-1])
-        x[rng.random(x.shape) < 0.3] = 0.0        # sparse rows exercise single-entry output
-        x[..., 0] += 1e-3                         # keep every row nonzero
+        x[rng.random(x.shape) < 0.3] = 0.0  # sparse rows exercise single-entry output
+        x[..., 0] += 1e-3  # keep every row nonzero
         return x / x.sum(-1, keepdims=True)
+
     R = rng.normal(size=(A, S, S)) * 10 ** rng.uniform(-8, 8, size=(A, S, S))
     R[rng.random(R.shape) < 0.4] = 0.0
-    R[0, :, S - 1] = 3.25                         # constant along s -> an "R: a : * : s' : *" line
+    R[0, :, S - 1] = 3.25  # constant along s -> an "R: a : * : s' : *" line
     names = lambda p, n: tuple(f"{p}{i}_x-{rng.integers(100)}" for i in range(n))
-    return TabularModel(P=stochastic((A, S, S)), R=R, start=stochastic((S,)), discount=rng.uniform(0.01, 0.99),
-                        O=stochastic((A, S, N)), name="random",
-                        state_names=names("s", S), action_names=names("a", A),
-                        observation_names=names("o", N))
+    return TabularModel(
+        P=stochastic((A, S, S)),
+        R=R,
+        start=stochastic((S,)),
+        discount=rng.uniform(0.01, 0.99),
+        O=stochastic((A, S, N)),
+        name="random",
+        state_names=names("s", S),
+        action_names=names("a", A),
+        observation_names=names("o", N),
+    )
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -365,17 +398,26 @@ def test_round_trip_random_model(seed):
     assert_same_model(m, back)
 
 
-@pytest.mark.parametrize("start, form", [
-    ([0.0, 0.5, 0.0, 0.5], "start include: s1 s3"),
-    ([1 / 3, 1 / 3, 0.0, 1 / 3], "start exclude: s2"),
-    ([0.0, 0.0, 1.0, 0.0], "start: s2"),
-    ([0.25, 0.25, 0.25, 0.25], "start: uniform"),
-    ([0.1, 0.2, 0.3, 0.4], "start: 0.1 0.2 0.3 0.4"),
-])
+@pytest.mark.parametrize(
+    "start, form",
+    [
+        ([0.0, 0.5, 0.0, 0.5], "start include: s1 s3"),
+        ([1 / 3, 1 / 3, 0.0, 1 / 3], "start exclude: s2"),
+        ([0.0, 0.0, 1.0, 0.0], "start: s2"),
+        ([0.25, 0.25, 0.25, 0.25], "start: uniform"),
+        ([0.1, 0.2, 0.3, 0.4], "start: 0.1 0.2 0.3 0.4"),
+    ],
+)
 def test_writer_start_forms_round_trip(start, form):
     S = 4
-    m = TabularModel(P=np.broadcast_to(np.eye(S), (1, S, S)), R=np.zeros((1, S, S)), start=start,
-                     discount=0.5, O=np.ones((1, S, 1)), state_names=tuple(f"s{i}" for i in range(S)))
+    m = TabularModel(
+        P=np.broadcast_to(np.eye(S), (1, S, S)),
+        R=np.zeros((1, S, S)),
+        start=start,
+        discount=0.5,
+        O=np.ones((1, S, 1)),
+        state_names=tuple(f"s{i}" for i in range(S)),
+    )
     text = format_pomdp(m)
     assert form in text.splitlines()
     np.testing.assert_array_equal(parse_pomdp(text).start, m.start)
@@ -392,7 +434,7 @@ def test_write_is_atomic_and_replaces(tmp_path):
 
 # -- malformed input ----------------------------------------------------------------------------
 BASE = "discount: 0.9\nstates: s0 s1\nactions: a0 a1\nobservations: o0 o1\n"  # lines 1-4
-OK_BODY = "T: *\nidentity\nO: *\nuniform\n"                                    # lines 5-8
+OK_BODY = "T: *\nidentity\nO: *\nuniform\n"  # lines 5-8
 
 ERRORS = [
     # (text, line, substring of the reason)
@@ -427,9 +469,21 @@ ERRORS = [
     (BASE + "T: a0\n1 0\n0 2\n" + OK_BODY, 7, "probability 2.0 is outside [0, 1]"),
     (BASE + "start: 1.5 -0.5\n" + OK_BODY, 5, "outside [0, 1]"),
     (BASE + OK_BODY + "T: a1 : s1 : s1 0.5\n", 9, "T row for action 'a1', state 's1' sums to 0.5"),
-    (BASE + "T: a0\nidentity\nO: *\nuniform\n\n# end\n", 10, "T row for action 'a1', state 's0' was never specified"),
-    (BASE + "T: *\nidentity\nO: *\nuniform\nO: a0 : s1\n0.5 0.6\n", 9, "O row for action 'a0', end state 's1' sums to 1.1"),
-    (BASE + "T: *\nidentity\nO: a0\nuniform\n", 8, "O row for action 'a1', end state 's0' was never specified"),
+    (
+        BASE + "T: a0\nidentity\nO: *\nuniform\n\n# end\n",
+        10,
+        "T row for action 'a1', state 's0' was never specified",
+    ),
+    (
+        BASE + "T: *\nidentity\nO: *\nuniform\nO: a0 : s1\n0.5 0.6\n",
+        9,
+        "O row for action 'a0', end state 's1' sums to 1.1",
+    ),
+    (
+        BASE + "T: *\nidentity\nO: a0\nuniform\n",
+        8,
+        "O row for action 'a1', end state 's0' was never specified",
+    ),
     (BASE + "start: 0.5 0.4\n" + OK_BODY, 5, "start probabilities sum to 0.9"),
     (BASE + "start: 0.5\n" + OK_BODY, 5, "expects 2 probabilities"),
     (BASE + "start: 5\n" + OK_BODY, 5, "state index 5 is out of range"),
@@ -476,7 +530,12 @@ def test_format_error_pickles():
     import pickle
 
     err = pickle.loads(pickle.dumps(PomdpFormatError("f.pomdp", 3, "bad thing")))
-    assert (str(err), err.filename, err.line, err.reason) == ("f.pomdp:3: bad thing", "f.pomdp", 3, "bad thing")
+    assert (str(err), err.filename, err.line, err.reason) == (
+        "f.pomdp:3: bad thing",
+        "f.pomdp",
+        3,
+        "bad thing",
+    )
 
 
 def test_read_pomdp_errors_name_the_file(tmp_path):
@@ -503,14 +562,43 @@ def test_row_sum_error_reports_last_entry_touching_the_row():
     assert "T row for action '1', state '0' sums to 1.01" in str(info.value)
 
 
-FUZZ_POOL = ["*", ":", "0", "1", "2", "0.5", "1.5", "-1", "1e999", "abc", "T", "O", "R", "start", "include",
-             "exclude", "uniform", "identity", "reset", "states", "values", "cost", "s0", "#", "\n"]
+FUZZ_POOL = [
+    "*",
+    ":",
+    "0",
+    "1",
+    "2",
+    "0.5",
+    "1.5",
+    "-1",
+    "1e999",
+    "abc",
+    "T",
+    "O",
+    "R",
+    "start",
+    "include",
+    "exclude",
+    "uniform",
+    "identity",
+    "reset",
+    "states",
+    "values",
+    "cost",
+    "s0",
+    "#",
+    "\n",
+]
 
 
 def test_fuzzed_inputs_raise_only_format_errors():
     """Random token edits of a valid file: either a valid model or a one-line PomdpFormatError."""
-    valid = (BASE + "values: cost\nstart exclude: s1\n" + "T: a0\nuniform\nT: a1 : s0\n0.5 0.5\nT: a1 : s1 : * 0.5\n"
-             "O: *\n0.9 0.1\n0.2 0.8\nR: * : s0 : * : o1 -3\nR: a1 : s1\n1 2\n3 4\n")
+    valid = (
+        BASE
+        + "values: cost\nstart exclude: s1\n"
+        + "T: a0\nuniform\nT: a1 : s0\n0.5 0.5\nT: a1 : s1 : * 0.5\n"
+        "O: *\n0.9 0.1\n0.2 0.8\nR: * : s0 : * : o1 -3\nR: a1 : s1\n1 2\n3 4\n"
+    )
     parse_pomdp(valid)  # the starting point is valid
     words = valid.replace("\n", " \n ").split(" ")
     rng = np.random.default_rng(1)

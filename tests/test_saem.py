@@ -3,16 +3,16 @@
 import numpy as np
 import pytest
 
-from saem_repro.evaluation import optimal_mdp
+from saem_repro.evaluation.exact import optimal_mdp
+from saem_repro.learners.saem import parse_schedule, policy_from_q, run_saem, saem_update_q
 from saem_repro.models import chain
-from saem_repro.saem import parse_schedule, policy_from_q, run_saem, saem_update_q
 
 
 def test_schedules_values():
     assert parse_schedule("constant:1")(7) == 1.0
     assert parse_schedule("constant:0.5")(3) == 0.5
     p = parse_schedule("power:0.6")
-    assert p(1) == 1.0 and p(10) == pytest.approx(10 ** -0.6)
+    assert p(1) == 1.0 and p(10) == pytest.approx(10**-0.6)
     b = parse_schedule("burnin:5,power:1")
     assert [b(k) for k in (1, 5)] == [1.0, 1.0]
     assert b(6) == pytest.approx(0.5) and b(7) == pytest.approx(1 / 3)
@@ -21,8 +21,19 @@ def test_schedules_values():
     assert not parse_schedule("constant:1").satisfies_sa_conditions
 
 
-@pytest.mark.parametrize("spec", ["", "constant:0", "constant:1.5", "power:0", "power:2", "linear:1",
-                                  "burnin:3,constant:0.5", "power:abc"])
+@pytest.mark.parametrize(
+    "spec",
+    [
+        "",
+        "constant:0",
+        "constant:1.5",
+        "power:0",
+        "power:2",
+        "linear:1",
+        "burnin:3,constant:0.5",
+        "power:abc",
+    ],
+)
 def test_bad_schedules(spec):
     with pytest.raises(ValueError, match="schedule"):
         parse_schedule(spec)
@@ -55,7 +66,7 @@ def test_run_is_pure_function_of_seed():
 
 
 def test_initial_row_is_uniform_policy_value():
-    from saem_repro.evaluation import policy_value
+    from saem_repro.evaluation.exact import policy_value
 
     model = chain()
     table = run_saem(model, 10, 1, seed=0).table

@@ -13,13 +13,11 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import random_model as _random_model
+from conftest import random_policy
 from scipy.stats import binomtest
 
-from saem_repro.evaluation import PolicyError, policy_value
-from saem_repro.models import chain
-from saem_repro.models.hallway import hallway as build_hallway
-from saem_repro.models.tabular import TabularModel
-from saem_repro.theorem1 import (
+from saem_repro.analysis.theorem1 import (
     THEOREM1_COLUMNS,
     check_delta,
     mixture_likelihood_exact,
@@ -31,9 +29,10 @@ from saem_repro.theorem1 import (
     wilson_interval,
     write_theorem1,
 )
-
-from conftest import random_model as _random_model
-from conftest import random_policy
+from saem_repro.evaluation.exact import PolicyError, policy_value
+from saem_repro.models import chain
+from saem_repro.models.hallway import hallway as build_hallway
+from saem_repro.models.tabular import TabularModel
 
 Z = 5.0
 
@@ -86,7 +85,7 @@ def test_truncation_horizon_is_minimal_and_bound_is_honest():
     model, pi = chain(), chain().uniform_policy()
     for ratio, tol in [(0.99, 1e-13), (0.5, 1e-3), (0.999, 1e-9)]:
         t_max = truncation_horizon(ratio, tol)
-        assert ratio ** (t_max + 1) <= tol < ratio ** t_max
+        assert ratio ** (t_max + 1) <= tol < ratio**t_max
     coarse = mixture_likelihood_exact(model, pi, 0.995, tol=1e-4)
     fine = mixture_likelihood_exact(model, pi, 0.995, tol=1e-14)
     assert coarse.truncation_bound <= 1e-4 and coarse.t_max < fine.t_max
@@ -133,9 +132,9 @@ def test_mc_sampler_on_a_delay_line_matches_the_hand_derived_likelihood(k):
     gamma, delta, n = 0.5, 0.75, 100_000
     model = delay_line(k, gamma)
     pi = np.ones((model.n_states, 1))
-    p = (1 - gamma / delta) * gamma ** k
+    p = (1 - gamma / delta) * gamma**k
     lik = mixture_likelihood_exact(model, pi, delta)
-    assert 0.0 <= p - lik.value <= lik.truncation_bound + 1e-15     # the tail is what is missing
+    assert 0.0 <= p - lik.value <= lik.truncation_bound + 1e-15  # the tail is what is missing
     mc = mixture_likelihood_mc(model, pi, delta, n, seed=k)
     assert abs(mc.estimate - p) <= Z * np.sqrt(p * (1 - p) / n)
 
@@ -178,8 +177,9 @@ def test_theorem1_table_columns_and_identities():
     assert df["mc_covers"].dtype == bool
     assert (df["mc_ci_low"] <= df["likelihood_mc"]).all() and (df["likelihood_mc"] <= df["mc_ci_high"]).all()
     # Each row has its own MC stream: identical (policy, delta) inputs never reuse draws.
-    again = theorem1_table(model, {"u1": model.uniform_policy(), "u2": model.uniform_policy()},
-                           deltas=[0.995], n_mc=3000, seed=0)
+    again = theorem1_table(
+        model, {"u1": model.uniform_policy(), "u2": model.uniform_policy()}, deltas=[0.995], n_mc=3000, seed=0
+    )
     assert again["likelihood_mc"].iloc[0] != again["likelihood_mc"].iloc[1]
 
 
@@ -189,7 +189,7 @@ def test_write_theorem1_outputs(tmp_path):
     csv, md, tex = tmp_path / "t.csv", tmp_path / "sub" / "t.md", tmp_path / "t.tex"
     write_theorem1(df, csv, md, tex)
     back = pd.read_csv(csv)
-    pd.testing.assert_frame_equal(back, df, check_exact=True)       # floats round-trip exactly
+    pd.testing.assert_frame_equal(back, df, check_exact=True)  # floats round-trip exactly
     lines = md.read_text().splitlines()
     assert len(lines) == 2 + len(df)
     assert all(line.count("|") == len(df.columns) + 1 for line in lines)
@@ -200,6 +200,7 @@ def test_write_theorem1_outputs(tmp_path):
 
 
 # -- error paths ----------------------------------------------------------------------------
+
 
 def test_delta_must_lie_strictly_between_gamma_and_one():
     model, pi = chain(), chain().uniform_policy()

@@ -1,4 +1,4 @@
-"""The NumPy-vectorised SAEM statistic (saem_repro.vectorized) against the exact E[S].
+"""The NumPy-vectorised SAEM statistic (saem_repro.oracles.vectorized) against the exact E[S].
 
 Monte Carlo bound: the statistic is the mean of ``m`` i.i.d. per-trajectory terms, so each
 entry is compared with ``expected_statistic`` within ``Z = 5`` standard errors estimated
@@ -18,10 +18,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from saem_repro.expected_statistic import expected_statistic
 from saem_repro.models import chain, hallway
-from saem_repro.sampler import SaemSampler
-from saem_repro.vectorized import InverseCdf, VectorizedSampler
+from saem_repro.oracles.expected_statistic import expected_statistic
+from saem_repro.oracles.vectorized import InverseCdf, VectorizedSampler
+from saem_repro.sampling.sampler import SaemSampler
 
 Z = 5.0
 MIN_NONZERO = 2000
@@ -34,10 +34,10 @@ def models():
 
 CASES = [
     # (env, variant, delta, horizon, m)
-    ("chain", "infinite", None, None, 20_000),       # delta = gamma: b(t) == 1 (Section 6)
-    ("hallway", "infinite", 0.99, None, 20_000),     # b(t) = (0.95/0.99)^t
-    ("chain", "finite", None, 20, 10_000),           # eqs. 33-34
-    ("chain", "terminal", None, None, 20_000),       # eqs. 15-16
+    ("chain", "infinite", None, None, 20_000),  # delta = gamma: b(t) == 1 (Section 6)
+    ("hallway", "infinite", 0.99, None, 20_000),  # b(t) = (0.95/0.99)^t
+    ("chain", "finite", None, 20, 10_000),  # eqs. 33-34
+    ("chain", "terminal", None, None, 20_000),  # eqs. 15-16
 ]
 
 

@@ -46,14 +46,27 @@ def _copy_workflow(dest: Path) -> Path:
 
 
 def _snakemake(workdir: Path, *args: str, timeout: float = 300, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "snakemake", *args], cwd=workdir, capture_output=True,
-                          text=True, timeout=timeout, **kwargs)
+    return subprocess.run(
+        [sys.executable, "-m", "snakemake", *args],
+        cwd=workdir,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        **kwargs,
+    )
 
 
 def _targets(workdir: Path, config: dict) -> list[Path]:
     figures = ["fig1_chain", "fig2_hallway", "sample_size_chain", "sample_size_hallway"]
-    files = ["data/hallway.pomdp", "results/curves.csv", "results/final.csv", "results/theorem1.csv",
-             "results/theorem1.md", "results/theorem1.tex", "results/summary.md"]
+    files = [
+        "data/hallway.pomdp",
+        "results/curves.csv",
+        "results/final.csv",
+        "results/theorem1.csv",
+        "results/theorem1.md",
+        "results/theorem1.tex",
+        "results/summary.md",
+    ]
     files += [f"figures/{f}.{ext}" for f in figures for ext in ("pdf", "png")]
     files += run_targets(config) + run_targets(config, ".policy.csv")
     return [workdir / f for f in files]
@@ -86,8 +99,9 @@ def test_quick_dag_produces_every_target(quick_run):
     for pdf in (workdir / "figures").glob("*.pdf"):
         assert pdf.read_bytes()[:5] == b"%PDF-", pdf
     # Nothing left behind by the atomic writers.
-    assert not list(workdir.rglob(".*.tmp")) and not [p for p in workdir.rglob(".*") if p.is_file()
-                                                        and p.name.startswith((".curves", ".final", ".seed"))]
+    assert not list(workdir.rglob(".*.tmp")) and not [
+        p for p in workdir.rglob(".*") if p.is_file() and p.name.startswith((".curves", ".final", ".seed"))
+    ]
     print(f"quick workflow: {elapsed:.1f} s")
 
 
@@ -96,14 +110,15 @@ def test_quick_curves_and_final_are_consistent_with_the_runs(quick_run):
     config = _quick_config()
     curves = pd.read_csv(workdir / "results/curves.csv")
     assert list(curves.columns[:8]) == ["env", "m", "iteration", "mean", "std", "min", "max", "n"]
-    runs = pd.concat(pd.read_parquet(workdir / p) for p in
-                     run_targets(config))
+    runs = pd.concat(pd.read_parquet(workdir / p) for p in run_targets(config))
     for env, spec in config["envs"].items():
         for m in spec["ms"]:
             sub = runs[(runs["env"] == env) & (runs["m"] == m)]
             assert sub["seed"].nunique() == len(config["seeds"])
             last = sub[sub["iteration"] == spec["iterations"]]["value"]
-            row = curves[(curves["env"] == env) & (curves["m"] == m) & (curves["iteration"] == spec["iterations"])]
+            row = curves[
+                (curves["env"] == env) & (curves["m"] == m) & (curves["iteration"] == spec["iterations"])
+            ]
             assert len(row) == 1
             assert row["n"].iloc[0] == len(config["seeds"])
             assert math.isclose(row["mean"].iloc[0], last.mean(), rel_tol=1e-12)
@@ -132,8 +147,9 @@ def test_quick_curves_match_the_committed_reference(quick_run):
     want = pd.read_csv(QUICK_CURVES)
     key = ["env", "m", "iteration", "n"]
     pd.testing.assert_frame_equal(got[key], want[key], check_exact=True)
-    pd.testing.assert_frame_equal(got.drop(columns=key), want.drop(columns=key),
-                                  check_exact=False, rtol=CURVES_RTOL, atol=0.0)
+    pd.testing.assert_frame_equal(
+        got.drop(columns=key), want.drop(columns=key), check_exact=False, rtol=CURVES_RTOL, atol=0.0
+    )
 
 
 def test_curve_comparison_detects_a_small_change(quick_run):
@@ -195,8 +211,17 @@ _DELETE = object()
         (["figures", "fig1_m"], 7, "figures.fig1_m"),
         (["iterations"], 5, "iterations"),
     ],
-    ids=["unknown-env", "delta-below-gamma", "gamma-limit-not-chain", "delta-one", "m-zero", "no-seeds",
-         "bad-schedule", "figure-m-not-run", "unknown-key"],
+    ids=[
+        "unknown-env",
+        "delta-below-gamma",
+        "gamma-limit-not-chain",
+        "delta-one",
+        "m-zero",
+        "no-seeds",
+        "bad-schedule",
+        "figure-m-not-run",
+        "unknown-key",
+    ],
 )
 def test_bad_config_fails_at_start_naming_the_key(tmp_path, path, value, needle):
     workdir = _copy_workflow(tmp_path)
@@ -226,9 +251,13 @@ def test_killed_run_resumes_without_redoing_finished_jobs(tmp_path, quick_run, h
     workdir = _copy_workflow(tmp_path)
     config = _quick_config()
     runs = [workdir / p for p in run_targets(config)]
-    proc = subprocess.Popen([sys.executable, "-m", "snakemake", "--cores", "2", "--configfile", QUICK],
-                            cwd=workdir, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "snakemake", "--cores", "2", "--configfile", QUICK],
+        cwd=workdir,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     try:
         deadline = time.monotonic() + 240
         while sum(p.exists() for p in runs) < 4:
@@ -269,8 +298,11 @@ def test_killed_run_resumes_without_redoing_finished_jobs(tmp_path, quick_run, h
         pd.testing.assert_frame_equal(got, want, check_exact=True)
     for p in runs:
         rel = p.relative_to(workdir)
-        pd.testing.assert_frame_equal(_comparable(pd.read_parquet(p)),
-                                      _comparable(pd.read_parquet(reference_dir / rel)), check_exact=True)
+        pd.testing.assert_frame_equal(
+            _comparable(pd.read_parquet(p)),
+            _comparable(pd.read_parquet(reference_dir / rel)),
+            check_exact=True,
+        )
     # A further invocation finds nothing to do.
     again = _snakemake(workdir, "--cores", "2", "--configfile", QUICK, "-n")
     assert again.returncode == 0

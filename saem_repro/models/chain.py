@@ -22,8 +22,13 @@ N_STATES = 5
 ACTION_A, ACTION_B = 0, 1
 
 
-def chain(n_states: int = N_STATES, slip: float = 0.2, discount: float = 0.99,
-          reward_forward_end: float = 10.0, reward_back: float = 2.0) -> TabularModel:
+def chain(
+    n_states: int = N_STATES,
+    slip: float = 0.2,
+    discount: float = 0.99,
+    reward_forward_end: float = 10.0,
+    reward_back: float = 2.0,
+) -> TabularModel:
     """Build the chain MDP; defaults are the paper's settings."""
     if n_states < 2:
         raise ValueError(f"n_states: need at least 2 states, got {n_states}")
@@ -52,6 +57,11 @@ def chain(n_states: int = N_STATES, slip: float = 0.2, discount: float = 0.99,
     start = np.zeros(S)
     start[0] = 1.0
     return TabularModel(
-        P=P, R=R, start=start, discount=discount, name="chain",
-        state_names=tuple(str(i + 1) for i in range(S)), action_names=("a", "b"),
+        P=P,
+        R=R,
+        start=start,
+        discount=discount,
+        name="chain",
+        state_names=tuple(str(i + 1) for i in range(S)),
+        action_names=("a", "b"),
     )

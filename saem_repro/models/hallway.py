@@ -79,17 +79,19 @@ entry of the start distribution and of the goal-reset rows (``0.017865`` instead
 
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 
 from saem_repro.models.tabular import TabularModel
 
 #: The map, one string per row (see the module docstring).
-HALLWAY_MAP = "\n".join((
-    "...........",
-    "##.#.#.#G##",
-))
+HALLWAY_MAP = "\n".join(
+    (
+        "...........",
+        "##.#.#.#G##",
+    )
+)
 
 FREE, GOAL, WALL = ".", "G", "#"
 
@@ -106,12 +108,14 @@ ACTION_NAMES = ("stay", "forward", "turn-right", "turn-around", "turn-left")
 #: unchanged.
 ACTION_MANOEUVRES: tuple[Mapping[tuple[int | None, int], float], ...] = (
     {(None, 0): 1.0},
-    {(0, 0): 0.8,        # step ahead
-     (-1, -1): 0.05,     # slip: turn left, then step
-     (1, 1): 0.05,       # slip: turn right, then step
-     (2, 2): 0.025,      # slip: turn around, then step
-     (2, 0): 0.025,      # slip: step back without turning
-     (None, 0): 0.05},   # nothing happens
+    {
+        (0, 0): 0.8,  # step ahead
+        (-1, -1): 0.05,  # slip: turn left, then step
+        (1, 1): 0.05,  # slip: turn right, then step
+        (2, 2): 0.025,  # slip: turn around, then step
+        (2, 0): 0.025,  # slip: step back without turning
+        (None, 0): 0.05,
+    },  # nothing happens
     {(None, 1): 0.7, (None, 0): 0.1, (None, 2): 0.1, (None, -1): 0.1},
     {(None, 2): 0.6, (None, 1): 0.15, (None, -1): 0.15, (None, 0): 0.1},
     {(None, -1): 0.7, (None, 0): 0.1, (None, 1): 0.1, (None, 2): 0.1},
@@ -122,7 +126,7 @@ P_WALL_SEEN = 0.9
 #: Probability that a wall sensor reports an opening that is there.
 P_OPEN_SEEN = 0.95
 #: Sensors in bit order (most significant first), as directions relative to the heading.
-SENSOR_DIRECTIONS = (0, 1, 2, -1)   # F, R, B, L
+SENSOR_DIRECTIONS = (0, 1, 2, -1)  # F, R, B, L
 SENSOR_LETTERS = "FRBL"
 N_WALL_OBSERVATIONS = 2 ** len(SENSOR_DIRECTIONS)
 #: Facing this heading towards a free neighbour in the row below shows a landmark.
@@ -265,7 +269,13 @@ def hallway(discount: float = DISCOUNT) -> TabularModel:
     O = np.broadcast_to(obs, (A, S, Ob))
 
     return TabularModel(
-        P=P, R=R, start=start, discount=discount, O=O, name="hallway",
+        P=P,
+        R=R,
+        start=start,
+        discount=discount,
+        O=O,
+        name="hallway",
         state_names=tuple(f"c{s // N_HEADINGS}-{HEADINGS[s % N_HEADINGS]}" for s in range(S)),
-        action_names=ACTION_NAMES, observation_names=observation_names(),
+        action_names=ACTION_NAMES,
+        observation_names=observation_names(),
     )

@@ -115,7 +115,7 @@ class _Parser:
         self.toks, self.lines = _tokenize(text)
         self.pos = 0
         self.eof_line = max(1, text.count("\n") + (0 if text.endswith("\n") else 1))
-        self.seen: dict[str, int] = {}          # preamble keyword -> line
+        self.seen: dict[str, int] = {}  # preamble keyword -> line
         self.discount: float | None = None
         self.cost = False
         self.names: dict[str, list[str] | None] = {}
@@ -148,15 +148,15 @@ class _Parser:
         match = _NUM_RE.match
         while self.pos < n and match(toks[self.pos]):
             self.pos += 1
-        words = toks[start:self.pos]
+        words = toks[start : self.pos]
         tok = self.peek()
         if tok is not None and tok not in _KEYWORDS:
             raise self.error(self.line(), f"expected a number ({what}), got {tok!r}")
         values = [float(w) for w in words]
-        for v, w, ln in zip(values, words, self.lines[start:self.pos]):
+        for v, w, ln in zip(values, words, self.lines[start : self.pos]):
             if not np.isfinite(v):
                 raise self.error(ln, f"number {w!r} is out of range ({what})")
-        return values, self.lines[start:self.pos]
+        return values, self.lines[start : self.pos]
 
     def check_probabilities(self, values: list[float], lines: list[int], what: str) -> None:
         for v, ln in zip(values, lines):
@@ -180,7 +180,9 @@ class _Parser:
         if _INT_RE.match(tok):
             idx = int(tok)
             if idx >= n:
-                raise self.error(line, f"{kind} index {idx} is out of range (there are {n} {kind}s, 0..{n - 1})")
+                raise self.error(
+                    line, f"{kind} index {idx} is out of range (there are {n} {kind}s, 0..{n - 1})"
+                )
             return idx
         idx = self.lookup[kind].get(tok)
         if idx is None:
@@ -200,8 +202,9 @@ class _Parser:
             line = self.lines[self.pos]
             if tok in _PREAMBLE:
                 if self.body:
-                    raise self.error(line, f"'{tok}:' belongs to the preamble, which must precede "
-                                           "all start/T/O/R entries")
+                    raise self.error(
+                        line, f"'{tok}:' belongs to the preamble, which must precede all start/T/O/R entries"
+                    )
                 if tok in self.seen:
                     raise self.error(line, f"duplicate '{tok}:' (first given on line {self.seen[tok]})")
                 self.seen[tok] = line
@@ -214,11 +217,17 @@ class _Parser:
                 self.pos += 1
                 {"start": self._start, "T": self._T, "O": self._O, "R": self._R}[tok](line)
             elif _NUM_RE.match(tok):
-                raise self.error(line, f"unexpected number {tok!r}: expected a keyword "
-                                       "(too many numbers in the previous entry?)")
+                raise self.error(
+                    line,
+                    f"unexpected number {tok!r}: expected a keyword "
+                    "(too many numbers in the previous entry?)",
+                )
             else:
-                raise self.error(line, f"unknown keyword {tok!r} (expected one of "
-                                       f"{', '.join(k + ':' for k in _PREAMBLE + _BODY)})")
+                raise self.error(
+                    line,
+                    f"unknown keyword {tok!r} (expected one of "
+                    f"{', '.join(k + ':' for k in _PREAMBLE + _BODY)})",
+                )
         if not self.body:
             self._begin_body(self.eof_line, "the end of the file")
         return self._finish()
@@ -247,8 +256,10 @@ class _Parser:
             if n < 1:
                 raise self.error(line, f"'{kind}s:' count must be at least 1, got {n}")
             if self.peek() is not None and self.peek() not in _KEYWORDS:
-                raise self.error(self.line(), f"'{kind}s:' expects a count or a list of names, "
-                                              f"got {self.peek()!r} after the count {n}")
+                raise self.error(
+                    self.line(),
+                    f"'{kind}s:' expects a count or a list of names, got {self.peek()!r} after the count {n}",
+                )
             self.names[kind], self.sizes[kind], self.lookup[kind] = None, n, {}
             return
         names: list[str] = []
@@ -258,15 +269,20 @@ class _Parser:
             if tok in _RESERVED:
                 raise self.error(ln, f"{kind} name {tok!r} is a reserved word")
             if not _NAME_RE.match(tok):
-                raise self.error(ln, f"invalid {kind} name {tok!r} (a count, or names starting with a "
-                                     "letter followed by letters, digits, '_' or '-', expected)")
+                raise self.error(
+                    ln,
+                    f"invalid {kind} name {tok!r} (a count, or names starting with a "
+                    "letter followed by letters, digits, '_' or '-', expected)",
+                )
             if tok in first_line:
                 raise self.error(ln, f"duplicate {kind} name {tok!r} (also on line {first_line[tok]})")
             first_line[tok] = ln
             names.append(tok)
             self.pos += 1
         if not names:
-            raise self.error(line, f"'{kind}s:' expects a count or a list of names, got {_describe(self.peek())}")
+            raise self.error(
+                line, f"'{kind}s:' expects a count or a list of names, got {_describe(self.peek())}"
+            )
         self.names[kind], self.sizes[kind] = names, len(names)
         self.lookup[kind] = {nm: i for i, nm in enumerate(names)}
 
@@ -282,8 +298,9 @@ class _Parser:
     def _begin_body(self, line: int, where: str) -> None:
         missing = [k for k in ("discount", "states", "actions", "observations") if k not in self.seen]
         if missing:
-            raise self.error(line, f"preamble incomplete at {where}: missing "
-                                   f"{', '.join(repr(k + ':') for k in missing)}")
+            raise self.error(
+                line, f"preamble incomplete at {where}: missing {', '.join(repr(k + ':') for k in missing)}"
+            )
         self.body = True
         A, S, N = self.sizes["action"], self.sizes["state"], self.sizes["observation"]
         self.P = np.zeros((A, S, S))
@@ -323,26 +340,35 @@ class _Parser:
             self.start = np.zeros(S)
             self.start[s] = 1.0
             return
-        if S > 1 and tok is not None and _INT_RE.match(tok) and (
-                self.pos + 1 >= len(self.toks) or not _NUM_RE.match(self.toks[self.pos + 1])):
+        if (
+            S > 1
+            and tok is not None
+            and _INT_RE.match(tok)
+            and (self.pos + 1 >= len(self.toks) or not _NUM_RE.match(self.toks[self.pos + 1]))
+        ):
             s = self.spec("state", wildcard=False)
             self.start = np.zeros(S)
             self.start[s] = 1.0
             return
         values, lines = self.numbers("start probability")
         if len(values) != S:
-            raise self.error(line, f"'start:' expects {S} probabilities (one per state), a state or "
-                                   f"'uniform', got {len(values)} numbers")
+            raise self.error(
+                line,
+                f"'start:' expects {S} probabilities (one per state), a state or "
+                f"'uniform', got {len(values)} numbers",
+            )
         self.check_probabilities(values, lines, "start")
         total = float(np.sum(values))
         if abs(total - 1.0) > ROW_SUM_ATOL:
-            raise self.error(line, f"start probabilities sum to {total:.10g}, not 1 "
-                                   f"(tolerance {ROW_SUM_ATOL:g})")
+            raise self.error(
+                line, f"start probabilities sum to {total:.10g}, not 1 (tolerance {ROW_SUM_ATOL:g})"
+            )
         self.start = np.array(values)
 
     # -- T and O -------------------------------------------------------------------------
-    def _matrix(self, line: int, rows: int, cols: int, what: str, allow_identity: bool,
-                probabilities: bool) -> np.ndarray:
+    def _matrix(
+        self, line: int, rows: int, cols: int, what: str, allow_identity: bool, probabilities: bool
+    ) -> np.ndarray:
         """A row (``rows == 1``) or matrix of numbers, or ``uniform`` / ``identity``."""
         tok = self.peek()
         if tok == "uniform":
@@ -366,15 +392,13 @@ class _Parser:
         S, K = arr.shape[1], arr.shape[2]
         a = self.spec("action")
         if self.peek() != ":":
-            arr[a] = self._matrix(line, S, K, f"{tag}: matrix", allow_identity=K == S,
-                                  probabilities=True)
+            arr[a] = self._matrix(line, S, K, f"{tag}: matrix", allow_identity=K == S, probabilities=True)
             row_line[a] = line
             return
         self.pos += 1
         s = self.spec("state")
         if self.peek() != ":":
-            arr[a, s] = self._matrix(line, 1, K, f"{tag}: row", allow_identity=False,
-                                     probabilities=True)[0]
+            arr[a, s] = self._matrix(line, 1, K, f"{tag}: row", allow_identity=False, probabilities=True)[0]
             row_line[a, s] = line
             return
         self.pos += 1
@@ -408,14 +432,21 @@ class _Parser:
         self.expect_colon("the action of an R entry")
         s = self.spec("state")
         if self.peek() != ":":
-            self._full_rewards()[a, s] = self._matrix(line, S, N, "R: matrix over (end state, observation)",
-                                                      allow_identity=False, probabilities=False)
+            self._full_rewards()[a, s] = self._matrix(
+                line,
+                S,
+                N,
+                "R: matrix over (end state, observation)",
+                allow_identity=False,
+                probabilities=False,
+            )
             return
         self.pos += 1
         s2 = self.spec("state")
         if self.peek() != ":":
-            self._full_rewards()[a, s, s2] = self._matrix(line, 1, N, "R: row over observations",
-                                                          allow_identity=False, probabilities=False)[0]
+            self._full_rewards()[a, s, s2] = self._matrix(
+                line, 1, N, "R: row over observations", allow_identity=False, probabilities=False
+            )[0]
             return
         self.pos += 1
         o = self.spec("observation")
@@ -438,9 +469,14 @@ class _Parser:
         st = self.names["state"][s] if self.names["state"] else str(s)
         where = f"{tag} row for action {act!r}, {kind} {st!r}"
         if row_line[a, s] == 0:
-            raise self.error(self.eof_line, f"{where} was never specified (it sums to {sums[a, s]:.10g}, not 1)")
-        raise self.error(int(row_line[a, s]), f"{where} sums to {sums[a, s]:.10g}, not 1 "
-                                              f"(tolerance {ROW_SUM_ATOL:g}); this is the last entry touching it")
+            raise self.error(
+                self.eof_line, f"{where} was never specified (it sums to {sums[a, s]:.10g}, not 1)"
+            )
+        raise self.error(
+            int(row_line[a, s]),
+            f"{where} sums to {sums[a, s]:.10g}, not 1 "
+            f"(tolerance {ROW_SUM_ATOL:g}); this is the last entry touching it",
+        )
 
     def _finish(self) -> dict:
         self._check_rows("T", self.P, self.P_line, "state")
@@ -455,9 +491,13 @@ class _Parser:
             R = -R + 0.0  # "+ 0.0" turns the -0.0 of unrewarded transitions into 0.0
         S = self.sizes["state"]
         return dict(
-            P=self.P, R=R, O=self.O, discount=self.discount,
+            P=self.P,
+            R=R,
+            O=self.O,
+            discount=self.discount,
             start=self.start if self.start is not None else np.full(S, 1.0 / S),
-            state_names=self.names["state"], action_names=self.names["action"],
+            state_names=self.names["state"],
+            action_names=self.names["action"],
             observation_names=self.names["observation"],
         )
 
@@ -527,8 +567,9 @@ def _row_lines(head: str, row: np.ndarray, refs: list[str]) -> list[str]:
     return [head, " ".join(_num(v) for v in row)]
 
 
-def _stochastic_lines(tag: str, M: np.ndarray, a_ref: list[str], s_ref: list[str],
-                      k_ref: list[str]) -> list[str]:
+def _stochastic_lines(
+    tag: str, M: np.ndarray, a_ref: list[str], s_ref: list[str], k_ref: list[str]
+) -> list[str]:
     A, S, K = M.shape
     special: list[str | None] = []
     for a in range(A):
@@ -555,9 +596,16 @@ def _stochastic_lines(tag: str, M: np.ndarray, a_ref: list[str], s_ref: list[str
 
 
 #: Wildcard patterns over (a, s, s') for reward lines, most general first.
-_REWARD_PATTERNS = ((True, True, True), (False, True, True), (True, False, True), (True, True, False),
-                    (False, False, True), (False, True, False), (True, False, False),
-                    (False, False, False))
+_REWARD_PATTERNS = (
+    (True, True, True),
+    (False, True, True),
+    (True, False, True),
+    (True, True, False),
+    (False, False, True),
+    (False, True, False),
+    (True, False, False),
+    (False, False, False),
+)
 
 
 def _reward_lines(R: np.ndarray, refs: tuple[list[str], list[str], list[str]]) -> list[str]:
@@ -598,13 +646,18 @@ def format_pomdp(model: TabularModel) -> str:
     mdp = model.O is None
     O = np.broadcast_to(np.eye(S), (A, S, S)) if mdp else model.O
     obs_names = model.state_names if mdp else model.observation_names
-    header = [f"# {model.name}: {S} states, {A} actions, {O.shape[2]} observations",
-              "# written by saem_repro.models.pomdp_format (saem-repro)"]
+    header = [
+        f"# {model.name}: {S} states, {A} actions, {O.shape[2]} observations",
+        "# written by saem_repro.models.pomdp_format (saem-repro)",
+    ]
     if mdp:
         header.append("# fully observable MDP: the observation is the state (O = identity)")
     decls = {}
-    for kind, names in (("states", model.state_names), ("actions", model.action_names),
-                        ("observations", obs_names)):
+    for kind, names in (
+        ("states", model.state_names),
+        ("actions", model.action_names),
+        ("observations", obs_names),
+    ):
         decls[kind] = _declaration(names)
         if decls[kind][2]:
             header.append(f"# {kind} (names are not .pomdp identifiers, indices used): {' '.join(names)}")

@@ -208,11 +208,17 @@ class TabularModel:
         offset, scale = self.reward_scaling()
         return scale * value01 + offset / (1.0 - self.discount)
 
-    def with_discount(self, discount: float) -> "TabularModel":
+    def with_discount(self, discount: float) -> TabularModel:
         """The same model with another discount factor."""
         return TabularModel(
-            P=self.P, R=self.R, start=self.start, discount=discount, O=self.O, name=self.name,
-            state_names=self.state_names, action_names=self.action_names,
+            P=self.P,
+            R=self.R,
+            start=self.start,
+            discount=discount,
+            O=self.O,
+            name=self.name,
+            state_names=self.state_names,
+            action_names=self.action_names,
             observation_names=self.observation_names,
         )
 
@@ -223,5 +229,7 @@ class TabularModel:
     def __repr__(self) -> str:
         kind = "POMDP" if self.is_pomdp else "MDP"
         obs = f", {self.n_observations} observations" if self.is_pomdp else ""
-        return (f"TabularModel({self.name!r}: {kind}, {self.n_states} states, "
-                f"{self.n_actions} actions{obs}, discount={self.discount})")
+        return (
+            f"TabularModel({self.name!r}: {kind}, {self.n_states} states, "
+            f"{self.n_actions} actions{obs}, discount={self.discount})"
+        )

@@ -2,8 +2,8 @@
 
 import sys
 
-from saem_repro.aggregate import best_found, final_values, learning_curves, load_runs
-from saem_repro.evaluation import optimal_mdp
+from saem_repro.analysis.aggregate import best_found, final_values, learning_curves, load_runs
+from saem_repro.evaluation.exact import optimal_mdp
 from saem_repro.io import atomic_path
 from saem_repro.models import chain
 

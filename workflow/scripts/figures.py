@@ -4,9 +4,9 @@ import sys
 
 import pandas as pd
 
-from saem_repro.evaluation import optimal_mdp
+from saem_repro.analysis.plotting import plot_fig1_chain, plot_fig2_hallway, plot_sample_size, save_figure
+from saem_repro.evaluation.exact import optimal_mdp
 from saem_repro.models import chain
-from saem_repro.plotting import plot_fig1_chain, plot_fig2_hallway, plot_sample_size, save_figure
 
 sm = snakemake  # noqa: F821 (injected by Snakemake)
 sys.stderr = open(sm.log[0], "w")
@@ -19,6 +19,8 @@ if "chain" in sm.params.envs:
     save_figure(plot_fig1_chain(curves, v_star, m=figs["fig1_m"]), "figures/fig1_chain")
     save_figure(plot_sample_size(curves, "chain", reference=v_star), "figures/sample_size_chain")
 if "hallway" in sm.params.envs:
-    save_figure(plot_fig2_hallway(curves, runs, m_thick=figs["fig2_m_thick"], m_runs=figs["fig2_m_runs"]),
-                "figures/fig2_hallway")
+    save_figure(
+        plot_fig2_hallway(curves, runs, m_thick=figs["fig2_m_thick"], m_runs=figs["fig2_m_runs"]),
+        "figures/fig2_hallway",
+    )
     save_figure(plot_sample_size(curves, "hallway"), "figures/sample_size_hallway")

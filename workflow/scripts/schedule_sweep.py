@@ -16,10 +16,10 @@ import time
 
 import pandas as pd
 
-from saem_repro.evaluation import optimal_mdp
+from saem_repro.evaluation.exact import optimal_mdp
 from saem_repro.io import write_csv, write_text_atomic
+from saem_repro.learners.saem import run_saem
 from saem_repro.models import chain, hallway
-from saem_repro.saem import run_saem
 
 SCHEDULES = ["constant:1", "constant:0.5", "power:0.6", "power:1", "burnin:50,power:0.6"]
 GRID = {
@@ -45,30 +45,50 @@ def main(argv=None) -> None:
             table = run_saem(model, m, iterations, seed, schedule=schedule, delta=delta).table
             values = table.set_index("iteration")["value"]
             for it in checkpoints:
-                rows.append({"env": env, "m": m, "schedule": schedule, "seed": seed,
-                             "iteration": it, "value": float(values.loc[it])})
-            print(f"{env} m={m} {schedule} seed={seed}: {values.iloc[-1]:.4f} "
-                  f"({time.perf_counter() - t0:.1f} s)", flush=True)
+                rows.append(
+                    {
+                        "env": env,
+                        "m": m,
+                        "schedule": schedule,
+                        "seed": seed,
+                        "iteration": it,
+                        "value": float(values.loc[it]),
+                    }
+                )
+            print(
+                f"{env} m={m} {schedule} seed={seed}: {values.iloc[-1]:.4f} "
+                f"({time.perf_counter() - t0:.1f} s)",
+                flush=True,
+            )
     df = pd.DataFrame(rows)
     write_csv(df, f"{args.out}.csv")
 
     v_star = optimal_mdp(chain())[0][0]
     lines = []
     for env, sub in df.groupby("env", sort=False):
-        stats = (sub.groupby(["m", "schedule", "iteration"], sort=False)["value"]
-                 .agg(["mean", "std", "min", "max"]).reset_index())
+        stats = (
+            sub.groupby(["m", "schedule", "iteration"], sort=False)["value"]
+            .agg(["mean", "std", "min", "max"])
+            .reset_index()
+        )
         if env == "chain":
-            near = (sub.assign(ok=sub["value"] >= 0.99 * v_star)
-                    .groupby(["m", "schedule", "iteration"], sort=False)["ok"].sum().values)
+            near = (
+                sub.assign(ok=sub["value"] >= 0.99 * v_star)
+                .groupby(["m", "schedule", "iteration"], sort=False)["ok"]
+                .sum()
+                .values
+            )
             stats["within_1pct_of_Vstar"] = near
         stats["cell"] = stats.apply(lambda r: f"{r['mean']:.4g} ± {r['std']:.2g}", axis=1)
-        wide = stats.pivot_table(index=["m", "schedule"], columns="iteration", values="cell",
-                                 aggfunc="first", sort=False)
+        wide = stats.pivot_table(
+            index=["m", "schedule"], columns="iteration", values="cell", aggfunc="first", sort=False
+        )
         wide.columns = [f"k={c}" for c in wide.columns]
         if env == "chain":
             last = stats[stats["iteration"] == stats["iteration"].max()]
-            wide[f"runs within 1% of V* (k={stats['iteration'].max()})"] = (
-                last.set_index(["m", "schedule"])["within_1pct_of_Vstar"].astype(int))
+            wide[f"runs within 1% of V* (k={stats['iteration'].max()})"] = last.set_index(["m", "schedule"])[
+                "within_1pct_of_Vstar"
+            ].astype(int)
         lines += [f"### {env}", "", wide.reset_index().to_markdown(index=False), ""]
     write_text_atomic(f"{args.out}.md", "\n".join(lines))
 

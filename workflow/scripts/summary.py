@@ -4,8 +4,8 @@ import sys
 
 import pandas as pd
 
-from saem_repro.claims import section6_claims, summary_markdown
-from saem_repro.evaluation import optimal_mdp
+from saem_repro.analysis.claims import section6_claims, summary_markdown
+from saem_repro.evaluation.exact import optimal_mdp
 from saem_repro.io import write_text_atomic
 from saem_repro.models.pomdp_format import read_pomdp
 

@@ -12,7 +12,7 @@ With rewards scaled into [0, 1] (``model.scaled_rewards()``, so that
              = (1 - gamma/delta) V(pi)                        (eq. 26).
 
 The exact likelihoods below are computed from the *sums* (with ``E[r_t]`` from forward
-propagation, :func:`saem_repro.evaluation.expected_rewards`), never from the closed
+propagation, :func:`saem_repro.evaluation.exact.expected_rewards`), never from the closed
 form, and compared with ``V(pi)`` from the linear solve; the Monte Carlo estimate samples
 the generative process of eq. (27).
 """
@@ -25,10 +25,15 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 
-from saem_repro.evaluation import _check_memoryless_policy, expected_reward_table, expected_rewards, policy_value
+from saem_repro.evaluation.exact import (
+    _check_memoryless_policy,
+    expected_reward_table,
+    expected_rewards,
+    policy_value,
+)
+from saem_repro.evaluation.simulate import VectorSimulator
 from saem_repro.io import atomic_path, write_text_atomic
 from saem_repro.models.tabular import TabularModel
-from saem_repro.simulate import VectorSimulator
 
 __all__ = [
     "LikelihoodResult",
@@ -85,8 +90,9 @@ def truncation_horizon(ratio: float, tol: float) -> int:
     return t_max
 
 
-def mixture_likelihood_exact(model: TabularModel, policy, delta: float, tol: float = 1e-13
-                             ) -> LikelihoodResult:
+def mixture_likelihood_exact(
+    model: TabularModel, policy, delta: float, tol: float = 1e-13
+) -> LikelihoodResult:
     """``p(R=1)`` of the mixture (17) as the explicit double sum (21)-(22):
 
         sum_{T=0}^{T_max} a(T) sum_{t=0}^{T} b(t) E[r_t; pi]
@@ -102,9 +108,9 @@ def mixture_likelihood_exact(model: TabularModel, policy, delta: float, tol: flo
     t_max = truncation_horizon(d, tol)
     E = expected_rewards(model, policy, t_max, rewards=model.scaled_rewards())
     steps = np.arange(t_max + 1)
-    a = (1.0 - d) * d ** steps
+    a = (1.0 - d) * d**steps
     b = (1.0 - gamma / d) * (gamma / d) ** steps
-    inner = np.cumsum(b * E)           # inner[T] = sum_{t <= T} b(t) E[r_t]
+    inner = np.cumsum(b * E)  # inner[T] = sum_{t <= T} b(t) E[r_t]
     return LikelihoodResult(float(a @ inner), float(d ** (t_max + 1)), t_max)
 
 
@@ -136,8 +142,9 @@ def wilson_interval(hits: int, n: int, confidence: float = 0.95) -> tuple[float,
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def mixture_likelihood_mc(model: TabularModel, policy, delta: float, n_samples: int, seed=None,
-                          confidence: float = 0.95) -> MCResult:
+def mixture_likelihood_mc(
+    model: TabularModel, policy, delta: float, n_samples: int, seed=None, confidence: float = 0.95
+) -> MCResult:
     """Monte Carlo estimate of ``p(R=1)`` by sampling the generative model (27):
     ``T ~ a``, ``t ~ b``; if ``t <= T`` run the policy for ``t`` steps (a length-``t``
     trajectory) and draw ``R ~ Bernoulli(r01(x_t, u_t))`` (eq. 5, scaled expected
@@ -154,14 +161,14 @@ def mixture_likelihood_mc(model: TabularModel, policy, delta: float, n_samples: 
     # numpy's geometric counts trials up to the first success (>= 1); ours start at 0.
     T = rng.geometric(1.0 - d, size=n) - 1
     t = rng.geometric(1.0 - gamma / d, size=n) - 1
-    t_live = np.sort(t[t <= T])[::-1]                 # longest first: live set is a prefix
+    t_live = np.sort(t[t <= T])[::-1]  # longest first: live set is a prefix
     hits = 0
     if t_live.size:
         sim = VectorSimulator(model, pi)
         r01 = expected_reward_table(model, model.scaled_rewards())
         s, o = sim.reset(t_live.size, rng)
         for step in range(int(t_live[0]) + 1):
-            alive = int(np.searchsorted(-t_live, -step, side="right"))   # count of t_i >= step
+            alive = int(np.searchsorted(-t_live, -step, side="right"))  # count of t_i >= step
             s, o = s[:alive], o[:alive]
             u = sim.act(o, rng)
             ending = t_live[:alive] == step
@@ -174,8 +181,9 @@ def mixture_likelihood_mc(model: TabularModel, policy, delta: float, n_samples: 
     return MCResult(hits / n, lo, hi, n, hits, confidence)
 
 
-def theorem1_policies(model: TabularModel, learned=None, n_random: int = 3, seed: int = 0
-                      ) -> dict[str, np.ndarray]:
+def theorem1_policies(
+    model: TabularModel, learned=None, n_random: int = 3, seed: int = 0
+) -> dict[str, np.ndarray]:
     """Policies for the Theorem 1 table: uniform, ``n_random`` with rows drawn from a flat
     Dirichlet, and ``learned`` if given."""
     rng = np.random.default_rng(seed)
@@ -190,14 +198,30 @@ def theorem1_policies(model: TabularModel, learned=None, n_random: int = 3, seed
 
 #: Column order of :func:`theorem1_table`.
 THEOREM1_COLUMNS = (
-    "env", "policy", "gamma", "delta", "value", "value_original_units", "likelihood_exact",
-    "truncation_bound", "ratio", "expected_ratio", "ratio_error", "likelihood_mc", "mc_ci_low",
-    "mc_ci_high", "mc_covers", "original_likelihood", "original_identity_error", "n_mc",
+    "env",
+    "policy",
+    "gamma",
+    "delta",
+    "value",
+    "value_original_units",
+    "likelihood_exact",
+    "truncation_bound",
+    "ratio",
+    "expected_ratio",
+    "ratio_error",
+    "likelihood_mc",
+    "mc_ci_low",
+    "mc_ci_high",
+    "mc_covers",
+    "original_likelihood",
+    "original_identity_error",
+    "n_mc",
 )
 
 
-def theorem1_table(model: TabularModel, policies: dict[str, np.ndarray], deltas, n_mc: int,
-                   seed: int = 0, tol: float = 1e-13) -> pd.DataFrame:
+def theorem1_table(
+    model: TabularModel, policies: dict[str, np.ndarray], deltas, n_mc: int, seed: int = 0, tol: float = 1e-13
+) -> pd.DataFrame:
     """One row per (policy, delta): the exact value ``V`` (scaled rewards, linear solve),
     the exact mixture likelihood (double sum) and its ratio to ``V`` against the
     theorem's ``1 - gamma/delta``, a Monte Carlo estimate with 95% Wilson interval
@@ -217,17 +241,28 @@ def theorem1_table(model: TabularModel, policies: dict[str, np.ndarray], deltas,
             k += 1
             ratio = lik.value / value
             expected = 1.0 - gamma / d
-            rows.append({
-                "env": model.name, "policy": name, "gamma": gamma, "delta": d,
-                "value": value, "value_original_units": float(model.unscale_value(value)),
-                "likelihood_exact": lik.value, "truncation_bound": lik.truncation_bound,
-                "ratio": ratio, "expected_ratio": expected, "ratio_error": abs(ratio - expected),
-                "likelihood_mc": mc.estimate, "mc_ci_low": mc.ci_low, "mc_ci_high": mc.ci_high,
-                "mc_covers": bool(mc.ci_low <= lik.value <= mc.ci_high),
-                "original_likelihood": orig.value,
-                "original_identity_error": abs(value - orig.value / (1.0 - gamma)),
-                "n_mc": int(n_mc),
-            })
+            rows.append(
+                {
+                    "env": model.name,
+                    "policy": name,
+                    "gamma": gamma,
+                    "delta": d,
+                    "value": value,
+                    "value_original_units": float(model.unscale_value(value)),
+                    "likelihood_exact": lik.value,
+                    "truncation_bound": lik.truncation_bound,
+                    "ratio": ratio,
+                    "expected_ratio": expected,
+                    "ratio_error": abs(ratio - expected),
+                    "likelihood_mc": mc.estimate,
+                    "mc_ci_low": mc.ci_low,
+                    "mc_ci_high": mc.ci_high,
+                    "mc_covers": bool(mc.ci_low <= lik.value <= mc.ci_high),
+                    "original_likelihood": orig.value,
+                    "original_identity_error": abs(value - orig.value / (1.0 - gamma)),
+                    "n_mc": int(n_mc),
+                }
+            )
     return pd.DataFrame(rows, columns=list(THEOREM1_COLUMNS))
 
 

@@ -1,6 +1,6 @@
 """NumPy-vectorised SAEM statistic (eq. 38): the benchmark's third implementation.
 
-The same statistic as :mod:`saem_repro.reference` and :mod:`saem_repro.kernels`,
+The same statistic as :mod:`saem_repro.oracles.reference` and :mod:`saem_repro.sampling.kernels`,
 
     S[x, u] = (1/m) sum_i 1/(T_i + 1) sum_{t=0}^{T_i} w_it c_it^{xu}           (eq. 38)
 
@@ -24,7 +24,7 @@ Sampling is exact inversion of cumulative sums (:class:`InverseCdf`) driven by a
 :class:`numpy.random.Generator`; the uniforms are consumed in the order of the kernels
 (``T``, ``x_0``, ``o_0``; per step ``u_t``, ``x_{t+1}``, ``o_{t+1}`` for ``t < T``),
 vectorised over trajectories, so a call uses exactly
-:meth:`saem_repro.sampler.SaemSampler.uniforms_used` uniforms -- but from another
+:meth:`saem_repro.sampling.sampler.SaemSampler.uniforms_used` uniforms -- but from another
 generator, so results agree with the kernels in distribution only.
 """
 
@@ -32,9 +32,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from saem_repro.evaluation import check_policy
+from saem_repro.evaluation.exact import check_policy
 from saem_repro.models.tabular import TabularModel
-from saem_repro.sampler import SaemSampler, StatisticResult
+from saem_repro.sampling.sampler import SaemSampler, StatisticResult
 
 __all__ = ["InverseCdf", "VectorizedSampler"]
 
@@ -82,7 +82,7 @@ class InverseCdf:
             c_r = np.cumsum(flat[r, mask[r]])
             c_r /= c_r[-1]
             c_r[-1] = 1.0
-            cum[lo[r]: lo[r] + counts[r]] = c_r
+            cum[lo[r] : lo[r] + counts[r]] = c_r
             # guide = lo + #(cum <= c/K): the answer for every u in cell c, i.e. in
             # [c/K, (c+1)/K), is at or after it.
             guide[r] = lo[r] + np.searchsorted(c_r, grid, side="right")
@@ -111,12 +111,18 @@ class InverseCdf:
 class VectorizedSampler:
     """The SAEM statistic of eq. 38 in NumPy (module docstring).
 
-    Parameters and their validation are those of :class:`saem_repro.sampler.SaemSampler`
+    Parameters and their validation are those of :class:`saem_repro.sampling.sampler.SaemSampler`
     (``variant``, ``delta``, ``horizon``); the random source is a NumPy ``Generator``.
     """
 
-    def __init__(self, model: TabularModel, *, variant: str = "infinite",
-                 delta: float | None = None, horizon: int | None = None) -> None:
+    def __init__(
+        self,
+        model: TabularModel,
+        *,
+        variant: str = "infinite",
+        delta: float | None = None,
+        horizon: int | None = None,
+    ) -> None:
         # One set of rules for the parameters: the kernel sampler's constructor.
         spec = SaemSampler(model, variant=variant, delta=delta, horizon=horizon)
         self.model = model
@@ -131,11 +137,11 @@ class VectorizedSampler:
         self.n_inputs = model.n_policy_inputs
         self.n_actions = A
         self._start = InverseCdf(model.start[None, :])
-        self._P = InverseCdf(model.P.reshape(A * S, S))          # row a*S + s
-        self._R = model.scaled_rewards().reshape(-1)             # (a*S + s)*S + s'
+        self._P = InverseCdf(model.P.reshape(A * S, S))  # row a*S + s
+        self._R = model.scaled_rewards().reshape(-1)  # (a*S + s)*S + s'
         if model.is_pomdp:
-            self._O = InverseCdf(model.O.reshape(A * S, -1))     # row a*S + s'
-            self._Z0 = InverseCdf(model.initial_observation)     # row s
+            self._O = InverseCdf(model.O.reshape(A * S, -1))  # row a*S + s'
+            self._Z0 = InverseCdf(model.initial_observation)  # row s
 
     def _lengths(self, m: int, rng: np.random.Generator) -> np.ndarray:
         """``T_i``: ``H``, or ``floor(log(1 - u) / log p)`` with ``P(T >= k) = p^k``."""
@@ -168,7 +174,7 @@ class VectorizedSampler:
         x = self._Z0.sample(s, rng) if pomdp else s.copy()
         C = np.zeros(m * n_xu)
         D = None if terminal else np.zeros(m * n_xu)
-        W = np.zeros(m)          # W_<t (infinite, finite) or the last reward (terminal)
+        W = np.zeros(m)  # W_<t (infinite, finite) or the last reward (terminal)
         row_base = np.arange(m, dtype=np.int64) * n_xu
         bpow = 1.0
         for t in range(T[0] + 1):
@@ -177,7 +183,7 @@ class VectorizedSampler:
             a = pol.sample(xs, rng)
             s2 = self._P.sample(a * S + ss, rng)
             r = self._R[(a * S + ss) * S + s2]
-            flat = row_base[:n] + xs * A + a   # distinct per trajectory: no add.at needed
+            flat = row_base[:n] + xs * A + a  # distinct per trajectory: no add.at needed
             C[flat] += 1.0
             if terminal:
                 W[:n] = r

@@ -15,8 +15,15 @@ import math
 import random
 
 
-def reference_statistic(trajectories, n_inputs: int, n_actions: int, variant: str,
-                        gamma: float, delta: float | None = None, horizon: int | None = None):
+def reference_statistic(
+    trajectories,
+    n_inputs: int,
+    n_actions: int,
+    variant: str,
+    gamma: float,
+    delta: float | None = None,
+    horizon: int | None = None,
+):
     """``S[x][u]`` (nested lists) from trajectories ``(inputs, actions, rewards)``.
 
     * ``"infinite"`` (eq. 38 with eq. 30): ``S = (1/m) sum_i 1/(T_i+1) sum_t w_t c_t^{xu}``
@@ -80,7 +87,7 @@ class _Row:
 
 
 class ReferenceSampler:
-    """Pure-Python trajectory sampler (same model semantics as :mod:`saem_repro.kernels`).
+    """Pure-Python trajectory sampler (same model semantics as :mod:`saem_repro.sampling.kernels`).
 
     Tables are converted once; each draw is a ``bisect`` over a row's cumulative weights.
     """
@@ -117,8 +124,15 @@ class ReferenceSampler:
         return inputs, actions, rewards
 
 
-def reference_sample_trajectories(model, policy, m: int, rng: random.Random, variant: str = "infinite",
-                                  delta: float | None = None, horizon: int | None = None):
+def reference_sample_trajectories(
+    model,
+    policy,
+    m: int,
+    rng: random.Random,
+    variant: str = "infinite",
+    delta: float | None = None,
+    horizon: int | None = None,
+):
     """``m`` trajectories ``(inputs, actions, rewards)`` sampled in pure Python.
 
     Lengths: ``T ~ (1 - delta) delta^T`` (infinite; ``delta`` defaults to gamma),

@@ -4,7 +4,7 @@ Each iteration ``k = 1, 2, ...``
 
 1. samples ``m`` trajectories from the MDP/POMDP with the previous policy ``pi_{k-1}`` and
    computes the importance-weighted count statistic ``S_k`` (the last term of eq. 38,
-   weights of eq. 30; :class:`saem_repro.sampler.SaemSampler`);
+   weights of eq. 30; :class:`saem_repro.sampling.sampler.SaemSampler`);
 2. smooths it into the action-value table (eq. 38, :func:`saem_update_q`)::
 
        Q_k = (1 - alpha_k) Q_{k-1} + alpha_k S_k
@@ -23,15 +23,15 @@ from __future__ import annotations
 
 import re
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 import pandas as pd
 
-from saem_repro.evaluation import make_value_function
+from saem_repro.evaluation.exact import make_value_function
 from saem_repro.models.tabular import TabularModel
-from saem_repro.sampler import SaemSampler, iteration_key
+from saem_repro.sampling.sampler import SaemSampler, iteration_key
 
 #: Default step-size schedule, chosen by the sweep recorded in paper_notes.md.
 DEFAULT_SCHEDULE = "constant:1"
@@ -209,6 +209,8 @@ def run_saem(
     for i, (key, val) in enumerate(params.items()):
         table.insert(i, key, val)
     return SaemResult(
-        table=table, policy=policy, q=q,
+        table=table,
+        policy=policy,
+        q=q,
         policies=np.stack(history) if history is not None else None,
     )

@@ -16,11 +16,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from saem_repro.evaluation import _check_memoryless_policy, _rewards
+from saem_repro.evaluation.exact import _check_memoryless_policy, _rewards
 from saem_repro.models.tabular import TabularModel
 
-__all__ = ["Categorical", "VectorSimulator", "Episodes", "simulate_episodes", "simulate_rewards",
-           "simulate_discounted_returns"]
+__all__ = [
+    "Categorical",
+    "VectorSimulator",
+    "Episodes",
+    "simulate_episodes",
+    "simulate_rewards",
+    "simulate_discounted_returns",
+]
 
 
 class Categorical:
@@ -50,7 +56,7 @@ class Categorical:
             c = np.cumsum(flat[i, idx]) / totals[i]
             c[-1] = 1.0
             support[i, : idx.size] = idx
-            support[i, idx.size:] = idx[-1]
+            support[i, idx.size :] = idx[-1]
             cdf[i, : idx.size] = c
         self._support = support
         self._cdf = cdf
@@ -79,12 +85,12 @@ class VectorSimulator:
         self.R = _rewards(model, rewards)
         S, A = model.n_states, model.n_actions
         self._start = Categorical(model.start)
-        self._P = Categorical(model.P)                      # rows a * S + s
+        self._P = Categorical(model.P)  # rows a * S + s
         self._pi = Categorical(self.policy)
         self.is_pomdp = model.is_pomdp
         if self.is_pomdp:
             self._Z0 = Categorical(model.initial_observation)
-            self._O = Categorical(model.O)                  # rows a * S + s'
+            self._O = Categorical(model.O)  # rows a * S + s'
         self._S, self._A = S, A
 
     def reset(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -97,8 +103,9 @@ class VectorSimulator:
         """``u_t ~ pi(. | o_t)``."""
         return self._pi.sample(o, rng)
 
-    def step(self, s: np.ndarray, u: np.ndarray, rng: np.random.Generator
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def step(
+        self, s: np.ndarray, u: np.ndarray, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(x_{t+1}, R[u_t, x_t, x_{t+1}], o_{t+1})``."""
         s2 = self._P.sample(u * self._S + s, rng)
         reward = self.R[u, s, s2]
@@ -125,8 +132,9 @@ def _check_run(n_episodes: int, horizon: int) -> tuple[int, int]:
     return n_episodes, horizon
 
 
-def simulate_episodes(model: TabularModel, policy, n_episodes: int, horizon: int,
-                      rng: np.random.Generator, rewards=None) -> Episodes:
+def simulate_episodes(
+    model: TabularModel, policy, n_episodes: int, horizon: int, rng: np.random.Generator, rewards=None
+) -> Episodes:
     """Simulate ``n_episodes`` trajectories of steps ``t = 0..horizon``."""
     n, H = _check_run(n_episodes, horizon)
     rng = np.random.default_rng(rng)
@@ -143,8 +151,9 @@ def simulate_episodes(model: TabularModel, policy, n_episodes: int, horizon: int
     return Episodes(states, obs, acts, rew)
 
 
-def simulate_rewards(model: TabularModel, policy, n_episodes: int, horizon: int,
-                     rng: np.random.Generator, rewards=None) -> np.ndarray:
+def simulate_rewards(
+    model: TabularModel, policy, n_episodes: int, horizon: int, rng: np.random.Generator, rewards=None
+) -> np.ndarray:
     """Per-step rewards ``r_t`` (n_episodes, horizon + 1); column means estimate ``E[r_t]``."""
     n, H = _check_run(n_episodes, horizon)
     rng = np.random.default_rng(rng)
@@ -157,8 +166,9 @@ def simulate_rewards(model: TabularModel, policy, n_episodes: int, horizon: int,
     return rew
 
 
-def simulate_discounted_returns(model: TabularModel, policy, n_episodes: int, horizon: int,
-                                rng: np.random.Generator, rewards=None) -> np.ndarray:
+def simulate_discounted_returns(
+    model: TabularModel, policy, n_episodes: int, horizon: int, rng: np.random.Generator, rewards=None
+) -> np.ndarray:
     """``sum_{t=0}^{horizon} gamma^t r_t`` per episode (n_episodes,), eq. (1) truncated.
 
     The truncation bias is at most ``gamma^(horizon+1) max|R| / (1 - gamma)``.

@@ -6,7 +6,7 @@ All figures are drawn from two tables produced by the workflow:
   ``value`` of the policy ``pi_k`` (original reward units; iteration 0 is the initial
   uniform policy), cumulative ``env_steps`` and ``wall_time_s`` (other columns ignored);
 * the **curves** table, the runs aggregated over seeds: ``env, m, iteration, mean, std,
-  min, max, n`` (:func:`saem_repro.aggregate.learning_curves` computes it; ``std`` is
+  min, max, n`` (:func:`saem_repro.analysis.aggregate.learning_curves` computes it; ``std`` is
   the sample standard deviation, NaN for a single run, drawn as no band/error bar).
 
 Design rules:
@@ -28,8 +28,8 @@ would not (the environment of a sample-size figure, the m of a panel).
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import matplotlib
 import matplotlib.pyplot as plt
@@ -40,10 +40,19 @@ from matplotlib.figure import Figure
 from saem_repro.io import atomic_path
 
 __all__ = [
-    "STYLE_PATH", "DPI", "PNG_METADATA", "PDF_METADATA", "XLABEL", "YLABEL",
-    "RUNS_COLUMNS", "CURVES_COLUMNS",
-    "plot_fig1_chain", "plot_fig2_hallway", "plot_sample_size",
-    "plot_policy_heatmap", "save_figure",
+    "STYLE_PATH",
+    "DPI",
+    "PNG_METADATA",
+    "PDF_METADATA",
+    "XLABEL",
+    "YLABEL",
+    "RUNS_COLUMNS",
+    "CURVES_COLUMNS",
+    "plot_fig1_chain",
+    "plot_fig2_hallway",
+    "plot_sample_size",
+    "plot_policy_heatmap",
+    "save_figure",
 ]
 
 #: The single style file used by every figure (shipped as package data).
@@ -69,13 +78,15 @@ _PANEL_HEIGHT_IN = 3.0
 
 # -- table checks ------------------------------------------------------------------------
 
+
 def _require_columns(table: pd.DataFrame, columns: Sequence[str], name: str) -> None:
     if not isinstance(table, pd.DataFrame):
         raise TypeError(f"{name}: expected a pandas DataFrame, got {type(table).__name__}")
     missing = [c for c in columns if c not in table.columns]
     if missing:
-        raise ValueError(f"{name}: missing column(s) {', '.join(missing)} "
-                         f"(has {', '.join(map(str, table.columns))})")
+        raise ValueError(
+            f"{name}: missing column(s) {', '.join(missing)} (has {', '.join(map(str, table.columns))})"
+        )
 
 
 def _select(table: pd.DataFrame, name: str, env: str, m: int | None = None) -> pd.DataFrame:
@@ -104,12 +115,12 @@ def _curve(curves: pd.DataFrame, env: str, m: int) -> pd.DataFrame:
         bad = np.isinf(vals) if col == "std" else ~np.isfinite(vals)
         if bad.any():
             it = int(rows["iteration"].to_numpy()[bad][0])
-            raise ValueError(f"curves: column {col!r} is not finite at env={env!r}, m={m}, "
-                             f"iteration={it}")
+            raise ValueError(f"curves: column {col!r} is not finite at env={env!r}, m={m}, iteration={it}")
     return rows
 
 
 # -- drawing helpers -------------------------------------------------------------------------
+
 
 def _new_figure(width: float | None = None, height: float | None = None) -> Figure:
     """A figure outside pyplot's registry, sized from the style unless given."""
@@ -134,8 +145,8 @@ def _runs_word(n: int) -> str:
 
 # -- the paper's figures -------------------------------------------------------------------
 
-def plot_fig1_chain(curves: pd.DataFrame, v_star: float, m: int = 50, *,
-                    env: str = "chain") -> Figure:
+
+def plot_fig1_chain(curves: pd.DataFrame, v_star: float, m: int = 50, *, env: str = "chain") -> Figure:
     """Fig. 1 (Section 6): the SAEM learning curve on the chain MDP, ``m`` trajectories per iteration.
 
     Mean of ``V(pi_k)`` over the runs as a line, mean +- one standard deviation as a shaded
@@ -154,22 +165,41 @@ def plot_fig1_chain(curves: pd.DataFrame, v_star: float, m: int = 50, *,
     with plt.style.context(STYLE_PATH, after_reset=True):
         fig = _new_figure()
         ax = fig.add_subplot()
-        band = ax.fill_between(k, mean - std, mean + std, color=_BLUE, alpha=0.25, linewidth=0,
-                               label="± 1 std")
-        (line,) = ax.plot(k, mean, color=_BLUE, marker="o", markersize=2.5, markevery=max(1, len(k) // 50),
-                          label=f"SAEM, m = {m} (mean of {n} {_runs_word(n)})")
-        optimum = ax.axhline(v_star, color="black", linestyle="--", linewidth=1.0,
-                             label=f"optimal value $V^*(1)$ = {v_star:.2f}")
+        band = ax.fill_between(
+            k, mean - std, mean + std, color=_BLUE, alpha=0.25, linewidth=0, label="± 1 std"
+        )
+        (line,) = ax.plot(
+            k,
+            mean,
+            color=_BLUE,
+            marker="o",
+            markersize=2.5,
+            markevery=max(1, len(k) // 50),
+            label=f"SAEM, m = {m} (mean of {n} {_runs_word(n)})",
+        )
+        optimum = ax.axhline(
+            v_star,
+            color="black",
+            linestyle="--",
+            linewidth=1.0,
+            label=f"optimal value $V^*(1)$ = {v_star:.2f}",
+        )
         ax.set_xlim(k.min(), k.max())
         _label_axes(ax)
         ax.legend(handles=[line, band, optimum], loc="lower right")
     return fig
 
 
-def plot_fig2_hallway(curves: pd.DataFrame, runs: pd.DataFrame, m_thick: int = 1000,
-                      m_runs: int = 100, reference: float | None = None, *,
-                      env: str = "hallway",
-                      reference_label: str = "reference") -> Figure:
+def plot_fig2_hallway(
+    curves: pd.DataFrame,
+    runs: pd.DataFrame,
+    m_thick: int = 1000,
+    m_runs: int = 100,
+    reference: float | None = None,
+    *,
+    env: str = "hallway",
+    reference_label: str = "reference",
+) -> Figure:
     """Fig. 2 (Section 6): SAEM learning curves on the Hallway POMDP for two sample sizes.
 
     For ``m_thick`` trajectories per iteration: the mean of ``V(pi_k)`` over the runs as a
@@ -187,36 +217,56 @@ def plot_fig2_hallway(curves: pd.DataFrame, runs: pd.DataFrame, m_thick: int = 1
     with plt.style.context(STYLE_PATH, after_reset=True):
         fig = _new_figure()
         ax = fig.add_subplot()
-        handles = [ax.errorbar(thick["iteration"].to_numpy(dtype=float),
-                               thick["mean"].to_numpy(dtype=float),
-                               yerr=np.nan_to_num(thick["std"].to_numpy(dtype=float)),
-                               color=_BLUE, linewidth=2.5, elinewidth=1.0, zorder=3,
-                               label=f"m = {m_thick}: mean ± std of {n} {_runs_word(n)}")]
+        handles = [
+            ax.errorbar(
+                thick["iteration"].to_numpy(dtype=float),
+                thick["mean"].to_numpy(dtype=float),
+                yerr=np.nan_to_num(thick["std"].to_numpy(dtype=float)),
+                color=_BLUE,
+                linewidth=2.5,
+                elinewidth=1.0,
+                zorder=3,
+                label=f"m = {m_thick}: mean ± std of {n} {_runs_word(n)}",
+            )
+        ]
         for i, seed in enumerate(seeds):
             run = single[single["seed"] == seed]
             if run["iteration"].duplicated().any():
-                raise ValueError(f"runs: duplicate iterations for env={env!r}, m={m_runs}, "
-                                 f"seed={seed}")
+                raise ValueError(f"runs: duplicate iterations for env={env!r}, m={m_runs}, seed={seed}")
             if not np.isfinite(run["value"].to_numpy(dtype=float)).all():
-                raise ValueError(f"runs: column 'value' is not finite for env={env!r}, "
-                                 f"m={m_runs}, seed={seed}")
+                raise ValueError(
+                    f"runs: column 'value' is not finite for env={env!r}, m={m_runs}, seed={seed}"
+                )
             label = f"m = {m_runs}: each of {len(seeds)} {_runs_word(len(seeds))}" if i == 0 else None
-            (line,) = ax.plot(run["iteration"].to_numpy(dtype=float),
-                              run["value"].to_numpy(dtype=float),
-                              color=_VERMILLION, linestyle="--", linewidth=1.0, label=label)
+            (line,) = ax.plot(
+                run["iteration"].to_numpy(dtype=float),
+                run["value"].to_numpy(dtype=float),
+                color=_VERMILLION,
+                linestyle="--",
+                linewidth=1.0,
+                label=label,
+            )
             if i == 0:
                 handles.append(line)
         if reference is not None:
-            handles.append(ax.axhline(float(reference), color="black", linestyle=":",
-                                      linewidth=1.2, label=reference_label))
+            handles.append(
+                ax.axhline(
+                    float(reference), color="black", linestyle=":", linewidth=1.2, label=reference_label
+                )
+            )
         _label_axes(ax)
         ax.legend(handles=handles, loc="lower right")
     return fig
 
 
-def plot_sample_size(curves: pd.DataFrame, env: str, reference: float | None = None,
-                     ms: Sequence[int] | None = None, *,
-                     reference_label: str = "reference") -> Figure:
+def plot_sample_size(
+    curves: pd.DataFrame,
+    env: str,
+    reference: float | None = None,
+    ms: Sequence[int] | None = None,
+    *,
+    reference_label: str = "reference",
+) -> Figure:
     """Learning curves of ``env`` for every sample size ``m``, one panel per ``m``.
 
     Panels share the y axis. Each shows the mean over runs, a band of mean +- one
@@ -240,15 +290,16 @@ def plot_sample_size(curves: pd.DataFrame, env: str, reference: float | None = N
             k = rows["iteration"].to_numpy(dtype=float)
             mean = rows["mean"].to_numpy(dtype=float)
             std = np.nan_to_num(rows["std"].to_numpy(dtype=float))
-            ax.fill_between(k, mean - std, mean + std, color=_BLUE, alpha=0.25, linewidth=0,
-                            label="mean ± std")
+            ax.fill_between(
+                k, mean - std, mean + std, color=_BLUE, alpha=0.25, linewidth=0, label="mean ± std"
+            )
             ax.plot(k, mean, color=_BLUE, label="mean")
-            ax.plot(k, rows["min"].to_numpy(dtype=float), color=_GREY, linewidth=0.6,
-                    label="min / max")
+            ax.plot(k, rows["min"].to_numpy(dtype=float), color=_GREY, linewidth=0.6, label="min / max")
             ax.plot(k, rows["max"].to_numpy(dtype=float), color=_GREY, linewidth=0.6)
             if reference is not None:
-                ax.axhline(float(reference), color="black", linestyle=":", linewidth=1.0,
-                           label=reference_label)
+                ax.axhline(
+                    float(reference), color="black", linestyle=":", linewidth=1.0, label=reference_label
+                )
             n = _n_runs(rows)
             ax.set_title(f"m = {m_} ({n} {_runs_word(n)})")
             ax.set_xlim(k.min(), k.max())
@@ -260,8 +311,9 @@ def plot_sample_size(curves: pd.DataFrame, env: str, reference: float | None = N
     return fig
 
 
-def plot_policy_heatmap(policies, input_names: Sequence[str], action_names: Sequence[str], *,
-                        input_label: str = "input x") -> Figure:
+def plot_policy_heatmap(
+    policies, input_names: Sequence[str], action_names: Sequence[str], *, input_label: str = "input x"
+) -> Figure:
     """The policy tables ``pi_k(a | x)`` over iterations: one heat map per action.
 
     ``policies`` has shape ``(K, n_inputs, A)`` (iteration, state or observation, action)
@@ -271,8 +323,9 @@ def plot_policy_heatmap(policies, input_names: Sequence[str], action_names: Sequ
     """
     pol = np.asarray(policies, dtype=float)
     if pol.ndim != 3 or 0 in pol.shape:
-        raise ValueError(f"policies: expected a non-empty array of shape (K, n_inputs, A), "
-                         f"got shape {pol.shape}")
+        raise ValueError(
+            f"policies: expected a non-empty array of shape (K, n_inputs, A), got shape {pol.shape}"
+        )
     K, n_inputs, n_actions = pol.shape
     input_names = [str(x) for x in input_names]
     action_names = [str(x) for x in action_names]
@@ -294,8 +347,14 @@ def plot_policy_heatmap(policies, input_names: Sequence[str], action_names: Sequ
         axes = fig.subplots(1, n_actions, sharey=True, squeeze=False)[0]
         image = None
         for a, ax in enumerate(axes):
-            image = ax.imshow(pol[:, :, a].T, aspect="auto", origin="upper", vmin=0.0, vmax=1.0,
-                              extent=(-0.5, K - 0.5, n_inputs - 0.5, -0.5))
+            image = ax.imshow(
+                pol[:, :, a].T,
+                aspect="auto",
+                origin="upper",
+                vmin=0.0,
+                vmax=1.0,
+                extent=(-0.5, K - 0.5, n_inputs - 0.5, -0.5),
+            )
             ax.grid(False)
             ax.set_title(f"action {action_names[a]}")
             ax.set_yticks(np.arange(n_inputs), labels=input_names)
@@ -308,6 +367,7 @@ def plot_policy_heatmap(policies, input_names: Sequence[str], action_names: Sequ
 
 # -- output ------------------------------------------------------------------------------------
 
+
 def save_figure(fig: Figure, stem: str | os.PathLike) -> tuple[Path, Path]:
     """Write ``stem.pdf`` and ``stem.png`` atomically and return their paths.
 
@@ -317,8 +377,9 @@ def save_figure(fig: Figure, stem: str | os.PathLike) -> tuple[Path, Path]:
     """
     stem = Path(stem)
     if stem.suffix in (".pdf", ".png"):
-        raise ValueError(f"stem: {str(stem)!r} should not carry a suffix; "
-                         f"save_figure writes both .pdf and .png")
+        raise ValueError(
+            f"stem: {str(stem)!r} should not carry a suffix; save_figure writes both .pdf and .png"
+        )
     paths = (stem.with_name(stem.name + ".pdf"), stem.with_name(stem.name + ".png"))
     with plt.style.context(STYLE_PATH, after_reset=True):
         for path, metadata in zip(paths, (PDF_METADATA, PNG_METADATA)):

@@ -1,4 +1,4 @@
-"""Performance benchmarks: ``python -m saem_repro.bench [--quick] [--out results/benchmarks.csv]``.
+"""Performance benchmarks: ``python benchmarks/bench.py [--quick] [--out results/benchmarks.csv]``.
 
 Measured side by side in one run (see ``benchmarks/README.md`` for what each number means):
 
@@ -8,7 +8,7 @@ Measured side by side in one run (see ``benchmarks/README.md`` for what each num
   all threads), the plain-Python reference (:func:`reference_sample_trajectories` +
   :func:`reference_statistic`; for large ``m`` a subset of trajectories is timed and the
   rate per step extrapolated, flagged in the ``extrapolated`` column) and the NumPy
-  implementation (:class:`saem_repro.vectorized.VectorizedSampler`); speed-up ratios.
+  implementation (:class:`saem_repro.oracles.vectorized.VectorizedSampler`); speed-up ratios.
 * ``rng_floor`` -- kernel time against the time NumPy's ``Generator.random`` needs for
   the number of uniforms the kernel consumed (:meth:`SaemSampler.uniforms_used`).
 * ``parallel`` -- 1 vs 2 Numba threads at ``m`` = 1e4 and 1e5, with a check that ``S``
@@ -41,33 +41,45 @@ import sys
 import tempfile
 import textwrap
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numba
 import numpy as np
 import pandas as pd
 
-from saem_repro import kernels
-from saem_repro import sampler as sampler_module
-from saem_repro.evaluation import make_value_function
+from saem_repro.evaluation.exact import make_value_function
 from saem_repro.models import chain, hallway
-from saem_repro.reference import ReferenceSampler, reference_sample_trajectories, reference_statistic
-from saem_repro.sampler import SaemSampler, iteration_key
-from saem_repro.vectorized import VectorizedSampler
+from saem_repro.oracles.reference import ReferenceSampler, reference_sample_trajectories, reference_statistic
+from saem_repro.oracles.vectorized import VectorizedSampler
+from saem_repro.sampling import kernels
+from saem_repro.sampling import sampler as sampler_module
+from saem_repro.sampling.sampler import SaemSampler, iteration_key
 
 #: Environments and the length parameter of the paper's experiments (Section 6).
 ENV_DELTAS = {"chain": None, "hallway": 0.99}  # None: delta = gamma (b(t) == 1)
 
 #: Targets (string form ``<op><value>``, checked by :func:`_meets`).
-TARGET_SPEEDUP_REFERENCE = ">=100"   # kernel vs plain-Python reference, Hallway
-TARGET_FLOOR_RATIO = "<=4"           # kernel time / RNG floor time
-TARGET_PARALLEL = ">=1.7"            # 2-thread speed-up at m >= 1e4
-TARGET_EVAL_S = "<=0.002"            # one exact evaluation
+TARGET_SPEEDUP_REFERENCE = ">=100"  # kernel vs plain-Python reference, Hallway
+TARGET_FLOOR_RATIO = "<=4"  # kernel time / RNG floor time
+TARGET_PARALLEL = ">=1.7"  # 2-thread speed-up at m >= 1e4
+TARGET_EVAL_S = "<=0.002"  # one exact evaluation
 TARGET_BIT_IDENTICAL = "==1"
 
-COLUMNS = ["benchmark", "env", "m", "implementation", "threads", "metric", "value", "unit",
-           "target", "meets_target", "extrapolated", "note"]
+COLUMNS = [
+    "benchmark",
+    "env",
+    "m",
+    "implementation",
+    "threads",
+    "metric",
+    "value",
+    "unit",
+    "target",
+    "meets_target",
+    "extrapolated",
+    "note",
+]
 
 #: Uniforms per chunk for the chunked RNG floor: 512 KiB, cache-resident like the kernel's
 #: own state (the kernel never stores its uniforms).
@@ -76,16 +88,17 @@ FLOOR_CHUNK = 1 << 16
 
 # -- configuration ------------------------------------------------------------------------
 
+
 class Config:
     """Sizes and repetitions of one run (``quick`` shrinks everything)."""
 
     def __init__(self, quick: bool):
         self.quick = quick
         self.ms = [10, 1000] if quick else [10, 100, 1000, 10000]
-        self.repeats = 3 if quick else 7        # timed calls after the warm-up (at least)
+        self.repeats = 3 if quick else 7  # timed calls after the warm-up (at least)
         self.min_time = 0.05 if quick else 0.3  # ... and at least this many seconds of them
         self.max_calls = 200
-        self.reference_cap = 30 if quick else 300   # trajectories timed for the reference
+        self.reference_cap = 30 if quick else 300  # trajectories timed for the reference
         self.reference_repeats = 1 if quick else 5
         self.parallel_ms = [10_000] if quick else [10_000, 100_000]
         self.floor_ms = [10_000] if quick else [10_000, 100_000]
@@ -93,6 +106,7 @@ class Config:
 
 
 # -- helpers ------------------------------------------------------------------------------
+
 
 def machine_info() -> dict:
     """CPU model, cores, versions and the 1-minute load average at the start of the run."""
@@ -117,7 +131,7 @@ def machine_info() -> dict:
         "numba": numba.__version__,
         "numpy": np.__version__,
         "load_avg_1m": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else float("nan"),
-        "timestamp": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "timestamp": datetime.now(UTC).isoformat(timespec="seconds"),
     }
 
 
@@ -127,7 +141,7 @@ def _meets(value: float, target: str) -> bool | None:
         return None
     for op in (">=", "<=", "=="):
         if target.startswith(op):
-            bound = float(target[len(op):])
+            bound = float(target[len(op) :])
             return {"<=": value <= bound, ">=": value >= bound, "==": value == bound}[op]
     raise ValueError(f"unknown target {target!r}")
 
@@ -138,14 +152,37 @@ class Rows:
     def __init__(self):
         self.rows: list[dict] = []
 
-    def add(self, benchmark, env, m, implementation, threads, metric, value, unit,
-            target="", extrapolated=False, note=""):
+    def add(
+        self,
+        benchmark,
+        env,
+        m,
+        implementation,
+        threads,
+        metric,
+        value,
+        unit,
+        target="",
+        extrapolated=False,
+        note="",
+    ):
         value = float(value)
-        self.rows.append({
-            "benchmark": benchmark, "env": env, "m": m, "implementation": implementation,
-            "threads": threads, "metric": metric, "value": value, "unit": unit, "target": target,
-            "meets_target": _meets(value, target), "extrapolated": bool(extrapolated), "note": note,
-        })
+        self.rows.append(
+            {
+                "benchmark": benchmark,
+                "env": env,
+                "m": m,
+                "implementation": implementation,
+                "threads": threads,
+                "metric": metric,
+                "value": value,
+                "unit": unit,
+                "target": target,
+                "meets_target": _meets(value, target),
+                "extrapolated": bool(extrapolated),
+                "note": note,
+            }
+        )
 
     def frame(self, machine: dict) -> pd.DataFrame:
         frame = pd.DataFrame(self.rows, columns=COLUMNS)
@@ -213,6 +250,7 @@ def _kernel_used(sampler: SaemSampler, m: int) -> str:
 
 # -- 1. throughput ------------------------------------------------------------------------
 
+
 def bench_throughput(rows: Rows, cfg: Config, models: dict) -> None:
     """Env steps/s of the three implementations, and their ratios."""
     all_threads = numba.config.NUMBA_NUM_THREADS
@@ -231,8 +269,12 @@ def bench_throughput(rows: Rows, cfg: Config, models: dict) -> None:
                 # The sampler's default kernel choice, i.e. what a SAEM run gets.
                 _set_threads(th)
                 note = f"default choice: kernels.{_kernel_used(kern, m)}"
-                runs = _timed(lambda k: kern.statistic(pol, m, iteration_key(1, k + 1)).env_steps,
-                              cfg.repeats, cfg.min_time, cfg.max_calls)
+                runs = _timed(
+                    lambda k: kern.statistic(pol, m, iteration_key(1, k + 1)).env_steps,
+                    cfg.repeats,
+                    cfg.min_time,
+                    cfg.max_calls,
+                )
                 b, med = _rates(runs)
                 best[("numba", th)] = b
                 rows.add("throughput", env, m, "numba", th, "steps_per_s_best", b, "steps/s", note=note)
@@ -241,8 +283,9 @@ def bench_throughput(rows: Rows, cfg: Config, models: dict) -> None:
             _set_threads(all_threads)
 
             # NumPy vectorised.
-            runs = _timed(lambda k: vec.statistic(pol, m, 1000 + k).env_steps,
-                          cfg.repeats, cfg.min_time, cfg.max_calls)
+            runs = _timed(
+                lambda k: vec.statistic(pol, m, 1000 + k).env_steps, cfg.repeats, cfg.min_time, cfg.max_calls
+            )
             b, med = _rates(runs)
             best[("vectorized", 1)] = b
             rows.add("throughput", env, m, "vectorized", 1, "steps_per_s_best", b, "steps/s")
@@ -253,8 +296,11 @@ def bench_throughput(rows: Rows, cfg: Config, models: dict) -> None:
             # (O(T^2) per trajectory) statistic are timed separately.
             m_sub = min(m, cfg.reference_cap)
             extrap = m_sub < m
-            note = (f"timed {m_sub} of {m} trajectories per repetition; rate per step extrapolated"
-                    if extrap else "")
+            note = (
+                f"timed {m_sub} of {m} trajectories per repetition; rate per step extrapolated"
+                if extrap
+                else ""
+            )
             samples = []
             for k in range(cfg.reference_repeats):
                 rng = random.Random(2000 + k)
@@ -263,8 +309,9 @@ def bench_throughput(rows: Rows, cfg: Config, models: dict) -> None:
                     t0 = time.perf_counter()
                     trajs = reference_sample_trajectories(ref, pol, m_sub, rng, "infinite", delta)
                     t1 = time.perf_counter()
-                    reference_statistic(trajs, model.n_policy_inputs, model.n_actions, "infinite",
-                                        gamma, delta)
+                    reference_statistic(
+                        trajs, model.n_policy_inputs, model.n_actions, "infinite", gamma, delta
+                    )
                     t2 = time.perf_counter()
                 finally:
                     gc.enable()
@@ -273,28 +320,97 @@ def bench_throughput(rows: Rows, cfg: Config, models: dict) -> None:
             rates = [steps / (a + s) for a, s, steps in samples]
             b = max(rates)
             best[("reference", 1)] = b
-            rows.add("throughput", env, m, "reference", 1, "steps_per_s_best", b, "steps/s",
-                     extrapolated=extrap, note=note)
-            rows.add("throughput", env, m, "reference", 1, "steps_per_s_median", statistics.median(rates),
-                     "steps/s", extrapolated=extrap, note=note)
-            rows.add("throughput", env, m, "reference", 1, "ns_per_step_best", 1e9 / b, "ns",
-                     extrapolated=extrap, note=note)
+            rows.add(
+                "throughput",
+                env,
+                m,
+                "reference",
+                1,
+                "steps_per_s_best",
+                b,
+                "steps/s",
+                extrapolated=extrap,
+                note=note,
+            )
+            rows.add(
+                "throughput",
+                env,
+                m,
+                "reference",
+                1,
+                "steps_per_s_median",
+                statistics.median(rates),
+                "steps/s",
+                extrapolated=extrap,
+                note=note,
+            )
+            rows.add(
+                "throughput",
+                env,
+                m,
+                "reference",
+                1,
+                "ns_per_step_best",
+                1e9 / b,
+                "ns",
+                extrapolated=extrap,
+                note=note,
+            )
             a, s, steps = samples[int(np.argmax(rates))]
-            rows.add("throughput", env, m, "reference", 1, "sampling_ns_per_step", 1e9 * a / steps, "ns",
-                     extrapolated=extrap, note=note)
-            rows.add("throughput", env, m, "reference", 1, "statistic_ns_per_step", 1e9 * s / steps, "ns",
-                     extrapolated=extrap, note=note)
+            rows.add(
+                "throughput",
+                env,
+                m,
+                "reference",
+                1,
+                "sampling_ns_per_step",
+                1e9 * a / steps,
+                "ns",
+                extrapolated=extrap,
+                note=note,
+            )
+            rows.add(
+                "throughput",
+                env,
+                m,
+                "reference",
+                1,
+                "statistic_ns_per_step",
+                1e9 * s / steps,
+                "ns",
+                extrapolated=extrap,
+                note=note,
+            )
 
             # Ratios of best rates.
             for (impl, th), rate in best.items():
                 if impl == "reference":
                     continue
                 target = TARGET_SPEEDUP_REFERENCE if (impl == "numba" and env == "hallway") else ""
-                rows.add("throughput", env, m, impl, th, "speedup_vs_reference", rate / best[("reference", 1)],
-                         "x", target=target, extrapolated=extrap, note=note)
+                rows.add(
+                    "throughput",
+                    env,
+                    m,
+                    impl,
+                    th,
+                    "speedup_vs_reference",
+                    rate / best[("reference", 1)],
+                    "x",
+                    target=target,
+                    extrapolated=extrap,
+                    note=note,
+                )
                 if impl == "numba":
-                    rows.add("throughput", env, m, impl, th, "speedup_vs_vectorized",
-                             rate / best[("vectorized", 1)], "x")
+                    rows.add(
+                        "throughput",
+                        env,
+                        m,
+                        impl,
+                        th,
+                        "speedup_vs_vectorized",
+                        rate / best[("vectorized", 1)],
+                        "x",
+                    )
 
 
 # -- 2. RNG floor -------------------------------------------------------------------------
@@ -318,7 +434,7 @@ def bench_rng_floor(rows: Rows, cfg: Config, models: dict) -> None:
             for m in cfg.floor_ms:
                 # The same key every repetition: the floor below is for exactly its uniforms.
                 key = iteration_key(7, 1)
-                steps = _statistic(kern, pol, m, key, parallel=False).env_steps   # warm-up
+                steps = _statistic(kern, pol, m, key, parallel=False).env_steps  # warm-up
                 n = kern.uniforms_used(steps, m)
                 rng = np.random.default_rng(12345)
                 buf = np.empty(FLOOR_CHUNK)
@@ -360,17 +476,30 @@ def bench_rng_floor(rows: Rows, cfg: Config, models: dict) -> None:
                 t_kernel, t_chunk, t_bulk = best["kernel"], best["chunked"], best["bulk"]
                 t_x = max(best["xoshiro"] - best["xoshiro_calls"], 0.0) / (n_calls * (XOSHIRO_CHUNK - 1))
                 add = lambda metric, value, unit, target="", note="": rows.add(  # noqa: E731
-                    "rng_floor", env, m, "numba", 1, metric, value, unit, target=target, note=note)
+                    "rng_floor", env, m, "numba", 1, metric, value, unit, target=target, note=note
+                )
                 add("env_steps", steps, "steps")
                 add("uniforms_per_step", n / steps, "uniforms")
                 add("kernel_ns_per_step", 1e9 * t_kernel / steps, "ns", note="parallel=False")
-                add("floor_chunked_ns_per_step", 1e9 * t_chunk / steps, "ns",
-                    note=f"Generator.random(out=buf), buffer of {FLOOR_CHUNK} doubles reused")
-                add("floor_bulk_ns_per_step", 1e9 * t_bulk / steps, "ns",
-                    note="one Generator.random(n) call, allocation included")
+                add(
+                    "floor_chunked_ns_per_step",
+                    1e9 * t_chunk / steps,
+                    "ns",
+                    note=f"Generator.random(out=buf), buffer of {FLOOR_CHUNK} doubles reused",
+                )
+                add(
+                    "floor_bulk_ns_per_step",
+                    1e9 * t_bulk / steps,
+                    "ns",
+                    note="one Generator.random(n) call, allocation included",
+                )
                 add("numpy_ns_per_uniform", 1e9 * t_chunk / n, "ns")
-                add("xoshiro_ns_per_uniform", 1e9 * t_x, "ns",
-                    note=f"kernels.uniforms_kernel, {n_calls} calls of {XOSHIRO_CHUNK}, call cost removed")
+                add(
+                    "xoshiro_ns_per_uniform",
+                    1e9 * t_x,
+                    "ns",
+                    note=f"kernels.uniforms_kernel, {n_calls} calls of {XOSHIRO_CHUNK}, call cost removed",
+                )
                 add("xoshiro_ns_per_step", 1e9 * t_x * n / steps, "ns", note="the kernel's own RNG share")
                 add("kernel_over_floor_chunked", t_kernel / t_chunk, "x", TARGET_FLOOR_RATIO)
                 add("kernel_over_floor_bulk", t_kernel / t_bulk, "x", TARGET_FLOOR_RATIO)
@@ -386,6 +515,7 @@ def _once(fn) -> float:
 
 
 # -- 3. parallel scaling ------------------------------------------------------------------
+
 
 def bench_parallel(rows: Rows, cfg: Config, models: dict) -> bool:
     """1 vs 2 threads; returns whether every ``S`` was bit-identical across the variants.
@@ -425,32 +555,91 @@ def bench_parallel(rows: Rows, cfg: Config, models: dict) -> bool:
                             gc.enable()
                         results[v].append(res)
                 base = results[variants[0]]
-                identical = all(np.array_equal(a.S, b.S) and a.env_steps == b.env_steps
-                                for v in variants[1:] for a, b in zip(base, results[v]))
+                identical = all(
+                    np.array_equal(a.S, b.S) and a.env_steps == b.env_steps
+                    for v in variants[1:]
+                    for a, b in zip(base, results[v])
+                )
                 all_identical &= identical
                 steps = base[0].env_steps
                 for v in variants:
                     impl, th, _ = v
                     note = "parallel=True" if v[2] else "parallel=False"
                     rows.add("parallel", env, m, impl, th, "seconds_best", min(times[v]), "s", note=note)
-                    rows.add("parallel", env, m, impl, th, "seconds_median", statistics.median(times[v]), "s",
-                             note=note)
-                    rows.add("parallel", env, m, impl, th, "ns_per_step_best", 1e9 * min(times[v]) / steps, "ns",
-                             note=f"{note}; first key: {steps} steps")
+                    rows.add(
+                        "parallel",
+                        env,
+                        m,
+                        impl,
+                        th,
+                        "seconds_median",
+                        statistics.median(times[v]),
+                        "s",
+                        note=note,
+                    )
+                    rows.add(
+                        "parallel",
+                        env,
+                        m,
+                        impl,
+                        th,
+                        "ns_per_step_best",
+                        1e9 * min(times[v]) / steps,
+                        "ns",
+                        note=f"{note}; first key: {steps} steps",
+                    )
                 one, two = times[("numba", 1, True)], times[("numba", 2, True)]
-                rows.add("parallel", env, m, "numba", 2, "speedup_best", min(one) / min(two), "x",
-                         target=TARGET_PARALLEL, note="threaded kernel, 1 -> 2 threads")
-                rows.add("parallel", env, m, "numba", 2, "speedup_median",
-                         statistics.median(one) / statistics.median(two), "x", target=TARGET_PARALLEL,
-                         note="threaded kernel, 1 -> 2 threads")
+                rows.add(
+                    "parallel",
+                    env,
+                    m,
+                    "numba",
+                    2,
+                    "speedup_best",
+                    min(one) / min(two),
+                    "x",
+                    target=TARGET_PARALLEL,
+                    note="threaded kernel, 1 -> 2 threads",
+                )
+                rows.add(
+                    "parallel",
+                    env,
+                    m,
+                    "numba",
+                    2,
+                    "speedup_median",
+                    statistics.median(one) / statistics.median(two),
+                    "x",
+                    target=TARGET_PARALLEL,
+                    note="threaded kernel, 1 -> 2 threads",
+                )
                 if HAS_PARALLEL_FLAG:
                     serial = times[("numba-serial", 1, False)]
-                    rows.add("parallel", env, m, "numba", 2, "speedup_vs_serial_best", min(serial) / min(two),
-                             "x", target=TARGET_PARALLEL, note="serial kernel -> threaded kernel on 2 threads")
-                rows.add("parallel", env, m, "numba", 2, "bit_identical", float(identical), "bool",
-                         target=TARGET_BIT_IDENTICAL,
-                         note=f"S and env_steps of {cfg.repeats} keys equal across " + ", ".join(
-                             f"{i}/{t}t" for i, t, _ in variants))
+                    rows.add(
+                        "parallel",
+                        env,
+                        m,
+                        "numba",
+                        2,
+                        "speedup_vs_serial_best",
+                        min(serial) / min(two),
+                        "x",
+                        target=TARGET_PARALLEL,
+                        note="serial kernel -> threaded kernel on 2 threads",
+                    )
+                rows.add(
+                    "parallel",
+                    env,
+                    m,
+                    "numba",
+                    2,
+                    "bit_identical",
+                    float(identical),
+                    "bool",
+                    target=TARGET_BIT_IDENTICAL,
+                    note=f"S and env_steps of {cfg.repeats} keys equal across "
+                    + ", ".join(f"{i}/{t}t" for i, t, _ in variants),
+                )
     finally:
         _set_threads(numba.config.NUMBA_NUM_THREADS)
     return all_identical
@@ -458,13 +647,16 @@ def bench_parallel(rows: Rows, cfg: Config, models: dict) -> bool:
 
 # -- 4. exact evaluation ------------------------------------------------------------------
 
+
 def bench_evaluation(rows: Rows, cfg: Config, models: dict) -> None:
     """Seconds per exact evaluation call (the learning curves' per-iterate cost)."""
     rng = np.random.default_rng(5)
     for env, model in models.items():
         value = make_value_function(model)
-        policies = {"uniform": model.uniform_policy(),
-                    "random": rng.dirichlet(np.ones(model.n_actions), size=model.n_policy_inputs)}
+        policies = {
+            "uniform": model.uniform_policy(),
+            "random": rng.dirichlet(np.ones(model.n_actions), size=model.n_policy_inputs),
+        }
         impl = f"MemorylessEvaluator[{value.__self__.reduction}]"
         for name, pol in policies.items():
             value(pol)
@@ -478,10 +670,30 @@ def bench_evaluation(rows: Rows, cfg: Config, models: dict) -> None:
                 dt = _once(lambda: [value(pol) for _ in range(n)])
                 per_call.append(dt / n)
                 total += dt
-            rows.add("evaluation", env, 0, impl, 1, "seconds_per_call_best", min(per_call), "s",
-                     target=TARGET_EVAL_S, note=f"{name} policy; make_value_function(model)")
-            rows.add("evaluation", env, 0, impl, 1, "seconds_per_call_median", statistics.median(per_call),
-                     "s", target=TARGET_EVAL_S, note=f"{name} policy; make_value_function(model)")
+            rows.add(
+                "evaluation",
+                env,
+                0,
+                impl,
+                1,
+                "seconds_per_call_best",
+                min(per_call),
+                "s",
+                target=TARGET_EVAL_S,
+                note=f"{name} policy; make_value_function(model)",
+            )
+            rows.add(
+                "evaluation",
+                env,
+                0,
+                impl,
+                1,
+                "seconds_per_call_median",
+                statistics.median(per_call),
+                "s",
+                target=TARGET_EVAL_S,
+                note=f"{name} policy; make_value_function(model)",
+            )
 
 
 # -- 5. JIT: cold compile vs cache load --------------------------------------------------
@@ -489,9 +701,9 @@ def bench_evaluation(rows: Rows, cfg: Config, models: dict) -> None:
 JIT_PROBE = textwrap.dedent("""
     import json, time
     t0 = time.perf_counter()
-    from saem_repro import kernels
+    from saem_repro.sampling import kernels
     from saem_repro.models import hallway
-    from saem_repro.sampler import SaemSampler
+    from saem_repro.sampling.sampler import SaemSampler
     t_import = time.perf_counter() - t0
     model = hallway()
     t0 = time.perf_counter()
@@ -539,25 +751,50 @@ def bench_jit(rows: Rows, cfg: Config) -> None:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         for phase in ("cold", "cached"):
             t0 = time.perf_counter()
-            proc = subprocess.run([sys.executable, "-c", JIT_PROBE], env=env, capture_output=True,
-                                  text=True, timeout=900)
+            proc = subprocess.run(
+                [sys.executable, "-c", JIT_PROBE], env=env, capture_output=True, text=True, timeout=900
+            )
             wall = time.perf_counter() - t0
             if proc.returncode != 0:
                 raise RuntimeError(f"JIT probe ({phase}) failed:\n{proc.stderr[-3000:]}")
             res = json.loads(proc.stdout.strip().splitlines()[-1])
             add = lambda impl, metric, value, unit, target="", note="": rows.add(  # noqa: E731
-                "jit", "hallway", 10, impl, numba.config.NUMBA_NUM_THREADS, f"{metric}_{phase}",
-                value, unit, target=target, note=note)
+                "jit",
+                "hallway",
+                10,
+                impl,
+                numba.config.NUMBA_NUM_THREADS,
+                f"{metric}_{phase}",
+                value,
+                unit,
+                target=target,
+                note=note,
+            )
             add("numba", "process_wall_s", wall, "s", note="whole subprocess")
             add("numba", "import_s", res["import_s"], "s")
             add("numba", "sampler_build_s", res["build_s"], "s", note="SaemSampler(...): build_alias")
-            add("numba", "first_statistic_call_s", res["first_statistic_s"], "s",
-                note="m=10, default kernel choice, with its callees")
+            add(
+                "numba",
+                "first_statistic_call_s",
+                res["first_statistic_s"],
+                "s",
+                note="m=10, default kernel choice, with its callees",
+            )
             add("numba", "second_statistic_call_s", res["second_statistic_s"], "s", note="m=10, compiled")
-            add("numba", "first_parallel_statistic_call_s", res["first_parallel_statistic_s"], "s",
-                note="m=10, parallel=True: the threaded kernel")
-            add("numba", "first_trajectories_call_s", res["first_trajectories_s"], "s",
-                note="sample_trajectories: lengths_kernel, trajectories_kernel")
+            add(
+                "numba",
+                "first_parallel_statistic_call_s",
+                res["first_parallel_statistic_s"],
+                "s",
+                note="m=10, parallel=True: the threaded kernel",
+            )
+            add(
+                "numba",
+                "first_trajectories_call_s",
+                res["first_trajectories_s"],
+                "s",
+                note="sample_trajectories: lengths_kernel, trajectories_kernel",
+            )
             for name, k in res["kernels"].items():
                 if k["hits"] + k["misses"] == 0:
                     continue  # not used by the probe
@@ -565,8 +802,13 @@ def bench_jit(rows: Rows, cfg: Config) -> None:
                 add(impl, "cache_hits", k["hits"], "count")
                 add(impl, "cache_misses", k["misses"], "count", target="==0" if phase == "cached" else "")
                 if phase == "cold":
-                    add(impl, "compile_s", k["compile_s"], "s",
-                        note="dispatcher compiler_lock timer; includes compiling the callees it types")
+                    add(
+                        impl,
+                        "compile_s",
+                        k["compile_s"],
+                        "s",
+                        note="dispatcher compiler_lock timer; includes compiling the callees it types",
+                    )
 
 
 # -- 6. end to end (optional) -------------------------------------------------------------
@@ -589,23 +831,40 @@ def bench_workflow(rows: Rows, cfg: Config, repo: Path) -> None:
             for item in WORKFLOW_FILES:
                 src = repo / item
                 if src.is_dir():
-                    shutil.copytree(src, work / item, ignore=shutil.ignore_patterns(".snakemake", "__pycache__"))
+                    shutil.copytree(
+                        src, work / item, ignore=shutil.ignore_patterns(".snakemake", "__pycache__")
+                    )
                 elif src.is_file():
                     shutil.copy2(src, work / item)
             t0 = time.perf_counter()
-            proc = subprocess.run([sys.executable, "-m", "snakemake", "--cores", "2", *extra], cwd=work,
-                                  capture_output=True, text=True, timeout=4 * 3600)
+            proc = subprocess.run(
+                [sys.executable, "-m", "snakemake", "--cores", "2", *extra],
+                cwd=work,
+                capture_output=True,
+                text=True,
+                timeout=4 * 3600,
+            )
             wall = time.perf_counter() - t0
             ok = proc.returncode == 0
             done = re.findall(r"(\d+) of (\d+) steps", proc.stderr)
             jobs = f"{done[-1][0]} of {done[-1][1]} jobs" if done else "no jobs reported"
-            rows.add("workflow", "all", 0, "snakemake", 2, "wall_s", wall, "s",
-                     note=f"config {name}; {jobs}; {'ok' if ok else 'FAILED: ' + proc.stderr[-300:]}")
+            rows.add(
+                "workflow",
+                "all",
+                0,
+                "snakemake",
+                2,
+                "wall_s",
+                wall,
+                "s",
+                note=f"config {name}; {jobs}; {'ok' if ok else 'FAILED: ' + proc.stderr[-300:]}",
+            )
             if not ok:
                 print(proc.stderr[-3000:], file=sys.stderr)
 
 
 # -- report -------------------------------------------------------------------------------
+
 
 def _fmt(v: float) -> str:
     if v == 0 or not np.isfinite(v):
@@ -630,19 +889,41 @@ def report(frame: pd.DataFrame, machine: dict) -> str:
     for bench, part in show.groupby("benchmark", sort=False):
         lines += ["", f"## {bench}", ""]
         if bench == "throughput":
-            wide = part[part.metric.isin(["steps_per_s_best", "steps_per_s_median", "speedup_vs_reference",
-                                          "speedup_vs_vectorized"])]
+            wide = part[
+                part.metric.isin(
+                    [
+                        "steps_per_s_best",
+                        "steps_per_s_median",
+                        "speedup_vs_reference",
+                        "speedup_vs_vectorized",
+                    ]
+                )
+            ]
             wide = wide.assign(impl=wide.implementation + "/" + wide.threads.astype(str) + "t")
-            table = wide.pivot_table(index=["env", "m", "impl"], columns="metric", values="value",
-                                     aggfunc="first", sort=False).reset_index()
+            table = wide.pivot_table(
+                index=["env", "m", "impl"], columns="metric", values="value", aggfunc="first", sort=False
+            ).reset_index()
             lines.append(table.to_markdown(index=False))
             ext = part[part.extrapolated]
             if len(ext):
-                lines += ["", f"reference at m in {sorted(set(ext.m))}: at most {cfg_cap(ext)} trajectories timed "
-                          "per repetition, rate per step extrapolated (column `extrapolated`)"]
+                lines += [
+                    "",
+                    f"reference at m in {sorted(set(ext.m))}: at most {cfg_cap(ext)} trajectories timed "
+                    "per repetition, rate per step extrapolated (column `extrapolated`)",
+                ]
         else:
-            cols = ["env", "m", "implementation", "threads", "metric", "value", "unit", "target", "meets_target",
-                    "note"]
+            cols = [
+                "env",
+                "m",
+                "implementation",
+                "threads",
+                "metric",
+                "value",
+                "unit",
+                "target",
+                "meets_target",
+                "note",
+            ]
             part = part.assign(note=part.note.str.slice(0, 50))
             lines.append(part[cols].to_markdown(index=False))
     checked = frame[frame.target != ""]
@@ -651,9 +932,13 @@ def report(frame: pd.DataFrame, machine: dict) -> str:
         summary = checked.assign(
             check=checked.benchmark + ":" + checked.metric,
             value=checked.value.map(_fmt),
-            met=checked.meets_target.map({True: "yes", False: "NO"}))
-        lines.append(summary[["check", "env", "m", "implementation", "threads", "value", "target", "met"]]
-                     .to_markdown(index=False))
+            met=checked.meets_target.map({True: "yes", False: "NO"}),
+        )
+        lines.append(
+            summary[["check", "env", "m", "implementation", "threads", "value", "target", "met"]].to_markdown(
+                index=False
+            )
+        )
         n_bad = int((~checked.meets_target.astype(bool)).sum())
         lines += ["", f"{len(checked) - n_bad} of {len(checked)} target checks met"]
     else:
@@ -665,13 +950,15 @@ SECTIONS = ("throughput", "rng_floor", "parallel", "evaluation", "jit")
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m saem_repro.bench", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python benchmarks/bench.py", description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="small sizes and few repetitions (a smoke run)")
     parser.add_argument("--out", default="results/benchmarks.csv", help="tidy csv (written atomically)")
-    parser.add_argument("--workflow", action="store_true",
-                        help="also time snakemake end to end in temporary copies (minutes)")
-    parser.add_argument("--only", nargs="+", choices=SECTIONS + ("workflow",), default=None,
-                        help="run only these benchmarks")
+    parser.add_argument(
+        "--workflow", action="store_true", help="also time snakemake end to end in temporary copies (minutes)"
+    )
+    parser.add_argument(
+        "--only", nargs="+", choices=SECTIONS + ("workflow",), default=None, help="run only these benchmarks"
+    )
     args = parser.parse_args(argv)
     sections = list(args.only) if args.only else list(SECTIONS) + (["workflow"] if args.workflow else [])
 

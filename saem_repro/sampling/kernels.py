@@ -1,7 +1,7 @@
 """Numba kernels: trajectory sampling and the SAEM count statistic (eqs. 30-31, 36-38).
 
 Everything here is an ``@njit`` function on plain arrays and scalars; validation and
-table construction live in :mod:`saem_repro.sampler`. The kernels compute, for ``m``
+table construction live in :mod:`saem_repro.sampling.sampler`. The kernels compute, for ``m``
 trajectories ``xi_i`` of length ``T_i + 1``,
 
     S[x, u] = (1/m) sum_i 1/(T_i + 1) sum_{t=0}^{T_i} w_it c_it^{xu}            (eq. 38)
@@ -21,7 +21,7 @@ the accumulators are summed in block order. The result is therefore a pure funct
 Uniforms consumed by one trajectory, in this order: one for ``T`` (not for the finite
 variant), one for ``x_0``, one for ``o_0`` (POMDP only), then per step ``t``: one for
 ``u_t``, one for ``x_{t+1}``, and for a POMDP one for ``o_{t+1}`` when ``t < T`` (the last
-step needs no further observation); :meth:`saem_repro.sampler.SaemSampler.uniforms_used`
+step needs no further observation); :meth:`saem_repro.sampling.sampler.SaemSampler.uniforms_used`
 counts them.
 """
 
@@ -32,7 +32,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-#: Variant codes shared with :mod:`saem_repro.sampler`.
+#: Variant codes shared with :mod:`saem_repro.sampling.sampler`.
 VARIANT_INFINITE = 0  # eqs. 30-31, 38: T ~ (1-delta) delta^T, w_t = (gamma/delta)^t r_t
 VARIANT_FINITE = 1  # Section 5.1, eqs. 33-34: T = H, w_t = r_t / (H+1) folded into 1/(T+1)
 VARIANT_TERMINAL = 2  # Section 3, eqs. 15-16: T ~ (1-gamma) gamma^T, weight r_T on all counts
@@ -184,9 +184,29 @@ def trajectory_length(variant, log_length_param, horizon, s0, s1, s2, s3):
 
 
 @njit(cache=True)
-def fill_trajectory(T, ratio, n_states, n_actions, is_pomdp, layout, tab_thr, tab_out, tab_alt,
-                    pol_thr, pol_out, pol_alt, pol_width, r01,
-                    xu_out, w_out, offset, s0, s1, s2, s3):
+def fill_trajectory(
+    T,
+    ratio,
+    n_states,
+    n_actions,
+    is_pomdp,
+    layout,
+    tab_thr,
+    tab_out,
+    tab_alt,
+    pol_thr,
+    pol_out,
+    pol_alt,
+    pol_width,
+    r01,
+    xu_out,
+    w_out,
+    offset,
+    s0,
+    s1,
+    s2,
+    s3,
+):
     """Sample steps ``0..T`` into ``xu_out[offset + t] = x_t * A + u_t`` and
     ``w_out[offset + t] = ratio^t r_t``; returns the RNG state.
 
@@ -236,9 +256,29 @@ def fill_trajectory(T, ratio, n_states, n_actions, is_pomdp, layout, tab_thr, ta
 
 
 @njit(cache=True)
-def statistic_block(b, n_blocks, key, m, variant, log_length_param, ratio, horizon,
-                    n_states, n_actions, is_pomdp, layout, tab_thr, tab_out, tab_alt,
-                    pol_thr, pol_out, pol_alt, pol_width, r01, block_acc):
+def statistic_block(
+    b,
+    n_blocks,
+    key,
+    m,
+    variant,
+    log_length_param,
+    ratio,
+    horizon,
+    n_states,
+    n_actions,
+    is_pomdp,
+    layout,
+    tab_thr,
+    tab_out,
+    tab_alt,
+    pol_thr,
+    pol_out,
+    pol_alt,
+    pol_width,
+    r01,
+    block_acc,
+):
     """Trajectories of block ``b`` (in index order) into ``block_acc``; returns their steps.
 
     One buffer per block, grown by doubling: no allocation per trajectory.
@@ -258,8 +298,28 @@ def statistic_block(b, n_blocks, key, m, variant, log_length_param, ratio, horiz
             xu = np.empty(cap, dtype=np.int32)
             w = np.empty(cap, dtype=np.float64)
         s0, s1, s2, s3 = fill_trajectory(
-            T, ratio, n_states, n_actions, is_pomdp, layout, tab_thr, tab_out, tab_alt,
-            pol_thr, pol_out, pol_alt, pol_width, r01, xu, w, 0, s0, s1, s2, s3)
+            T,
+            ratio,
+            n_states,
+            n_actions,
+            is_pomdp,
+            layout,
+            tab_thr,
+            tab_out,
+            tab_alt,
+            pol_thr,
+            pol_out,
+            pol_alt,
+            pol_width,
+            r01,
+            xu,
+            w,
+            0,
+            s0,
+            s1,
+            s2,
+            s3,
+        )
         n_steps += T + 1
         if variant == VARIANT_TERMINAL:
             # Eqs. 15-16: the terminal reward weights every visit of the trajectory.
@@ -293,9 +353,27 @@ def reduce_blocks(acc, steps, m):
 
 
 @njit(parallel=True, cache=True)
-def statistic_kernel(key, m, variant, log_length_param, ratio, horizon,
-                     n_states, n_inputs, n_actions, is_pomdp, layout, tab_thr, tab_out, tab_alt,
-                     pol_thr, pol_out, pol_alt, pol_width, r01):
+def statistic_kernel(
+    key,
+    m,
+    variant,
+    log_length_param,
+    ratio,
+    horizon,
+    n_states,
+    n_inputs,
+    n_actions,
+    is_pomdp,
+    layout,
+    tab_thr,
+    tab_out,
+    tab_alt,
+    pol_thr,
+    pol_out,
+    pol_alt,
+    pol_width,
+    r01,
+):
     """``(S, env_steps)``: the statistic of eq. 38 (variant-specific weights, see module doc).
 
     ``S`` is flat (n_inputs * n_actions) and already divided by ``m``; ``env_steps`` is
@@ -307,16 +385,53 @@ def statistic_kernel(key, m, variant, log_length_param, ratio, horizon,
     steps = np.zeros(n_blocks, dtype=np.int64)
     for b in prange(n_blocks):
         steps[b] = statistic_block(
-            b, n_blocks, key, m, variant, log_length_param, ratio, horizon,
-            n_states, n_actions, is_pomdp, layout, tab_thr, tab_out, tab_alt,
-            pol_thr, pol_out, pol_alt, pol_width, r01, acc[b])
+            b,
+            n_blocks,
+            key,
+            m,
+            variant,
+            log_length_param,
+            ratio,
+            horizon,
+            n_states,
+            n_actions,
+            is_pomdp,
+            layout,
+            tab_thr,
+            tab_out,
+            tab_alt,
+            pol_thr,
+            pol_out,
+            pol_alt,
+            pol_width,
+            r01,
+            acc[b],
+        )
     return reduce_blocks(acc, steps, m)
 
 
 @njit(cache=True)
-def statistic_kernel_serial(key, m, variant, log_length_param, ratio, horizon,
-                            n_states, n_inputs, n_actions, is_pomdp, layout, tab_thr, tab_out,
-                            tab_alt, pol_thr, pol_out, pol_alt, pol_width, r01):
+def statistic_kernel_serial(
+    key,
+    m,
+    variant,
+    log_length_param,
+    ratio,
+    horizon,
+    n_states,
+    n_inputs,
+    n_actions,
+    is_pomdp,
+    layout,
+    tab_thr,
+    tab_out,
+    tab_alt,
+    pol_thr,
+    pol_out,
+    pol_alt,
+    pol_width,
+    r01,
+):
     """:func:`statistic_kernel` on the calling thread: the same blocks in the same order,
     hence bit-identical output, without the thread pool's start-up cost (which dominates
     for small ``m``: a few hundred microseconds, tens of milliseconds on a loaded machine)."""
@@ -325,9 +440,28 @@ def statistic_kernel_serial(key, m, variant, log_length_param, ratio, horizon,
     steps = np.zeros(n_blocks, dtype=np.int64)
     for b in range(n_blocks):
         steps[b] = statistic_block(
-            b, n_blocks, key, m, variant, log_length_param, ratio, horizon,
-            n_states, n_actions, is_pomdp, layout, tab_thr, tab_out, tab_alt,
-            pol_thr, pol_out, pol_alt, pol_width, r01, acc[b])
+            b,
+            n_blocks,
+            key,
+            m,
+            variant,
+            log_length_param,
+            ratio,
+            horizon,
+            n_states,
+            n_actions,
+            is_pomdp,
+            layout,
+            tab_thr,
+            tab_out,
+            tab_alt,
+            pol_thr,
+            pol_out,
+            pol_alt,
+            pol_width,
+            r01,
+            acc[b],
+        )
     return reduce_blocks(acc, steps, m)
 
 
@@ -343,9 +477,26 @@ def lengths_kernel(key, m, variant, log_length_param, horizon):
 
 
 @njit(parallel=True, cache=True)
-def trajectories_kernel(key, m, variant, log_length_param, horizon, offsets,
-                        n_states, n_actions, is_pomdp, layout, tab_thr, tab_out, tab_alt,
-                        pol_thr, pol_out, pol_alt, pol_width, r01):
+def trajectories_kernel(
+    key,
+    m,
+    variant,
+    log_length_param,
+    horizon,
+    offsets,
+    n_states,
+    n_actions,
+    is_pomdp,
+    layout,
+    tab_thr,
+    tab_out,
+    tab_alt,
+    pol_thr,
+    pol_out,
+    pol_alt,
+    pol_width,
+    r01,
+):
     """Flat ``(xu, r)`` of all trajectories, trajectory ``i`` at ``offsets[i]:offsets[i+1]``.
 
     Uses exactly the streams of :func:`statistic_kernel`; rewards are raw (``ratio = 1``).
@@ -356,8 +507,29 @@ def trajectories_kernel(key, m, variant, log_length_param, horizon, offsets,
     for i in prange(m):
         s0, s1, s2, s3 = trajectory_seed(key, i)
         T, s0, s1, s2, s3 = trajectory_length(variant, log_length_param, horizon, s0, s1, s2, s3)
-        fill_trajectory(T, 1.0, n_states, n_actions, is_pomdp, layout, tab_thr, tab_out, tab_alt,
-                        pol_thr, pol_out, pol_alt, pol_width, r01, xu, r, offsets[i], s0, s1, s2, s3)
+        fill_trajectory(
+            T,
+            1.0,
+            n_states,
+            n_actions,
+            is_pomdp,
+            layout,
+            tab_thr,
+            tab_out,
+            tab_alt,
+            pol_thr,
+            pol_out,
+            pol_alt,
+            pol_width,
+            r01,
+            xu,
+            r,
+            offsets[i],
+            s0,
+            s1,
+            s2,
+            s3,
+        )
     return xu, r
 
 

@@ -77,12 +77,17 @@ def _coefficients(variant: str, gamma: float, delta: float, horizon: int | None,
     return (gamma / delta) ** t * A, bound
 
 
-def expected_statistic(model: TabularModel, policy: np.ndarray, variant: str = "infinite",
-                       delta: float | None = None, horizon: int | None = None,
-                       tol: float = 1e-10) -> ExpectedStatistic:
+def expected_statistic(
+    model: TabularModel,
+    policy: np.ndarray,
+    variant: str = "infinite",
+    delta: float | None = None,
+    horizon: int | None = None,
+    tol: float = 1e-10,
+) -> ExpectedStatistic:
     """Exact ``E[S]`` for ``policy`` (module docstring), truncated with error ``<= tol``.
 
-    Parameters mirror :class:`saem_repro.sampler.SaemSampler` (``delta`` defaults to the
+    Parameters mirror :class:`saem_repro.sampling.sampler.SaemSampler` (``delta`` defaults to the
     model's discount; ``horizon`` is required for ``"finite"``). Each time step costs
     ``O(n_states * n_inputs * A * (n_states + n_inputs + A))`` dense operations (well
     under a millisecond for Hallway, whose ``t_max`` is about 500 at ``tol = 1e-10``).
@@ -131,5 +136,4 @@ def expected_statistic(model: TabularModel, policy: np.ndarray, variant: str = "
         M = np.matmul(O_T, N2.transpose(1, 0, 2))  # (S', O, IA)
         mass = np.matmul(P_T, J.sum(axis=1).T[:, :, None])[:, :, 0]  # (A, S'): law of (u_t, s_{t+1})
         alpha = np.einsum("tov,vt->to", O_T, mass)
-    return ExpectedStatistic(S=S_exp.reshape(nI, A), truncation_bound=float(bound),
-                             t_max=len(coef) - 1)
+    return ExpectedStatistic(S=S_exp.reshape(nI, A), truncation_bound=float(bound), t_max=len(coef) - 1)

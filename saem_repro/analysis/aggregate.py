@@ -6,8 +6,8 @@ Outputs: learning curves per (env, m, iteration) and a final-value table per (en
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Iterable, Mapping
 
 import pandas as pd
 
@@ -44,13 +44,21 @@ def final_values(runs: pd.DataFrame, best_known: Mapping[str, tuple[float, str]]
     for (env, m), grp in last.groupby(["env", "m"], sort=True):
         best, source = best_known[env]
         within = (grp["value"] >= best - WITHIN * abs(best)).sum()
-        rows.append({
-            "env": env, "m": int(m), "iterations": int(grp["iteration"].max()),
-            "final_mean": grp["value"].mean(), "final_std": grp["value"].std(),
-            "final_min": grp["value"].min(), "final_max": grp["value"].max(),
-            "n": len(grp), "n_within_1pct": int(within),
-            "best_known": best, "best_known_source": source,
-        })
+        rows.append(
+            {
+                "env": env,
+                "m": int(m),
+                "iterations": int(grp["iteration"].max()),
+                "final_mean": grp["value"].mean(),
+                "final_std": grp["value"].std(),
+                "final_min": grp["value"].min(),
+                "final_max": grp["value"].max(),
+                "n": len(grp),
+                "n_within_1pct": int(within),
+                "best_known": best,
+                "best_known_source": source,
+            }
+        )
     return pd.DataFrame(rows)
 
 

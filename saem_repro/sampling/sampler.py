@@ -1,4 +1,4 @@
-"""Thin Python API over :mod:`saem_repro.kernels`: the SAEM E-step statistic (eqs. 30-38).
+"""Thin Python API over :mod:`saem_repro.sampling.kernels`: the SAEM E-step statistic (eqs. 30-38).
 
 :class:`SaemSampler` validates a model and the variant parameters once and builds the
 sparse sampling tables once; :meth:`SaemSampler.statistic` then validates the policy and
@@ -21,16 +21,14 @@ from __future__ import annotations
 
 import math
 import numbers
-import sys
-import time
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numba
 import numpy as np
 
-from saem_repro import kernels
 from saem_repro.models.tabular import TabularModel
+from saem_repro.sampling import kernels
 
 VARIANTS = {
     "infinite": kernels.VARIANT_INFINITE,
@@ -82,7 +80,7 @@ def iteration_key(seed: int, iteration: int) -> int:
 
 
 class AliasTable(NamedTuple):
-    """Fixed-width alias rows (:func:`saem_repro.kernels.alias_draw`), flattened row-major:
+    """Fixed-width alias rows (:func:`saem_repro.sampling.kernels.alias_draw`), flattened row-major:
     entry ``row * width + j`` keeps ``outcome`` with probability ``threshold`` (given
     column ``j``), else ``alternative``."""
 
@@ -98,7 +96,7 @@ def _alias_table(name: str, rows) -> AliasTable:
     Each row's positive entries are packed to the left and the row is padded to the
     widest support with zero-probability columns that point at the row's first positive
     outcome, so a padded column can only ever yield a possible outcome (it is never kept:
-    its threshold is 0, up to the rounding of :func:`saem_repro.kernels.build_alias`).
+    its threshold is 0, up to the rounding of :func:`saem_repro.sampling.kernels.build_alias`).
     Zero-probability outcomes are never drawn. Rows are normalised by their own totals.
     Memory is ``n * width`` entries (Hallway's widest transition row, the reset to the
     start distribution, has 56).
@@ -140,8 +138,14 @@ class SaemSampler:
     error. ``horizon`` ``H > 0`` is required for ``"finite"`` and rejected otherwise.
     """
 
-    def __init__(self, model: TabularModel, *, variant: str = "infinite",
-                 delta: float | None = None, horizon: int | None = None) -> None:
+    def __init__(
+        self,
+        model: TabularModel,
+        *,
+        variant: str = "infinite",
+        delta: float | None = None,
+        horizon: int | None = None,
+    ) -> None:
         if not isinstance(model, TabularModel):
             raise TypeError(f"model: expected a TabularModel, got {type(model).__name__}")
         if variant not in VARIANTS:
@@ -157,20 +161,23 @@ class SaemSampler:
             if not gamma <= delta < 1.0:
                 raise ValueError(
                     f"delta: {delta!r} must satisfy gamma <= delta < 1 (gamma = {gamma!r}); "
-                    "delta == gamma is the limit b(t) == 1")
+                    "delta == gamma is the limit b(t) == 1"
+                )
         else:
             if delta is not None and delta != gamma:
                 raise ValueError(
                     f"delta: variant {variant!r} does not use delta (its length prior is fixed), "
-                    f"got {delta!r}; leave it None")
+                    f"got {delta!r}; leave it None"
+                )
             delta = gamma
         if variant == "finite":
             if horizon is None:
                 raise ValueError("horizon: variant 'finite' requires a horizon H > 0")
             horizon = _positive_int("horizon", horizon)
         elif horizon is not None:
-            raise ValueError(f"horizon: only variant 'finite' uses a horizon, got {horizon!r} "
-                             f"for variant {variant!r}")
+            raise ValueError(
+                f"horizon: only variant 'finite' uses a horizon, got {horizon!r} for variant {variant!r}"
+            )
 
         self.model = model
         self.variant = variant
@@ -186,19 +193,21 @@ class SaemSampler:
         S, A = model.n_states, model.n_actions
         self.n_inputs = model.n_policy_inputs
         self.n_actions = A
-        tables = [_alias_table("start", model.start[None, :]),
-                  _alias_table("P", model.P.reshape(A * S, S))]
+        tables = [_alias_table("start", model.start[None, :]), _alias_table("P", model.P.reshape(A * S, S))]
         if model.is_pomdp:
-            tables += [_alias_table("O", model.O.reshape(A * S, model.n_observations)),
-                       _alias_table("initial_observation", model.initial_observation)]
+            tables += [
+                _alias_table("O", model.O.reshape(A * S, model.n_observations)),
+                _alias_table("initial_observation", model.initial_observation),
+            ]
         offsets = np.cumsum([0] + [t.threshold.size for t in tables])[:-1]
         layout = [v for t, off in zip(tables, offsets) for v in (off, t.width)]
         if not model.is_pomdp:
             layout += [0, 1, 0, 1]  # an MDP draws no observations
         #: (start offset, width, P offset, width, O offset, width, Z0 offset, width)
         self._layout = np.array(layout, dtype=np.int64)
-        self._tables = tuple(np.concatenate([getattr(t, f) for t in tables])
-                             for f in ("threshold", "outcome", "alternative"))
+        self._tables = tuple(
+            np.concatenate([getattr(t, f) for t in tables]) for f in ("threshold", "outcome", "alternative")
+        )
         self._r01 = np.ascontiguousarray(model.scaled_rewards().reshape(-1))
 
     # ----------------------------------------------------------------------------------
@@ -217,8 +226,10 @@ class SaemSampler:
         totals = pi.sum(axis=1)
         bad = np.flatnonzero(np.abs(totals - 1.0) > POLICY_ROW_ATOL)
         if bad.size:
-            raise ValueError(f"policy row {int(bad[0])} sums to {totals[bad[0]]:.10g}, not 1 "
-                             f"(tolerance {POLICY_ROW_ATOL:g})")
+            raise ValueError(
+                f"policy row {int(bad[0])} sums to {totals[bad[0]]:.10g}, not 1 "
+                f"(tolerance {POLICY_ROW_ATOL:g})"
+            )
         table = _alias_table("policy", pi)
         return table.threshold, table.outcome, table.alternative, table.width
 
@@ -248,11 +259,24 @@ class SaemSampler:
             parallel = expected_steps >= PARALLEL_MIN_STEPS and numba.get_num_threads() > 1
         kernel = kernels.statistic_kernel if parallel else kernels.statistic_kernel_serial
         S, steps = kernel(
-            self._key(key), m, self._code, self._log_length, self._ratio, self._horizon,
-            self.model.n_states, self.n_inputs, self.n_actions, self.model.is_pomdp,
-            self._layout, *self._tables, *pol, self._r01)
-        return StatisticResult(S=S.reshape(self.n_inputs, self.n_actions),
-                               env_steps=int(steps), n_trajectories=m)
+            self._key(key),
+            m,
+            self._code,
+            self._log_length,
+            self._ratio,
+            self._horizon,
+            self.model.n_states,
+            self.n_inputs,
+            self.n_actions,
+            self.model.is_pomdp,
+            self._layout,
+            *self._tables,
+            *pol,
+            self._r01,
+        )
+        return StatisticResult(
+            S=S.reshape(self.n_inputs, self.n_actions), env_steps=int(steps), n_trajectories=m
+        )
 
     def sample_trajectories(self, policy, m: int, key: int) -> list[Trajectory]:
         """The ``m`` trajectories that :meth:`statistic` uses for the same arguments."""
@@ -263,13 +287,23 @@ class SaemSampler:
         offsets = np.zeros(m + 1, dtype=np.int64)
         np.cumsum(lengths + 1, out=offsets[1:])
         xu, r = kernels.trajectories_kernel(
-            k, m, self._code, self._log_length, self._horizon, offsets,
-            self.model.n_states, self.n_actions, self.model.is_pomdp, self._layout,
-            *self._tables, *pol, self._r01)
+            k,
+            m,
+            self._code,
+            self._log_length,
+            self._horizon,
+            offsets,
+            self.model.n_states,
+            self.n_actions,
+            self.model.is_pomdp,
+            self._layout,
+            *self._tables,
+            *pol,
+            self._r01,
+        )
         xu = xu.astype(np.int64)
         inputs, actions = np.divmod(xu, self.n_actions)
-        return [Trajectory(inputs[a:b], actions[a:b], r[a:b])
-                for a, b in zip(offsets[:-1], offsets[1:])]
+        return [Trajectory(inputs[a:b], actions[a:b], r[a:b]) for a, b in zip(offsets[:-1], offsets[1:])]
 
     def uniforms_used(self, env_steps: int, n_trajectories: int) -> int:
         """Number of uniform draws a call with these totals consumed (kernels docstring)."""
@@ -283,81 +317,3 @@ class SaemSampler:
     def __repr__(self) -> str:
         extra = f", horizon={self.horizon}" if self.variant == "finite" else f", delta={self.delta}"
         return f"SaemSampler({self.model.name!r}, variant={self.variant!r}{extra})"
-
-
-# --------------------------------------------------------------------------------------
-# JIT warm-up
-# --------------------------------------------------------------------------------------
-def _package_dispatchers() -> list:
-    """Every Numba dispatcher defined at module level in an imported ``saem_repro`` module."""
-    from numba.core.dispatcher import Dispatcher
-
-    found = {}
-    for name, module in list(sys.modules.items()):
-        if module is not None and (name == "saem_repro" or name.startswith("saem_repro.")):
-            for obj in vars(module).values():
-                if isinstance(obj, Dispatcher):
-                    found[id(obj)] = obj
-    return list(found.values())
-
-
-def _cache_counts(dispatchers) -> tuple[int, int]:
-    """Total ``(cache_hits, cache_misses)`` over ``dispatchers`` (Numba's per-signature
-    counters: a hit is an overload loaded from the on-disk cache, a miss a compilation)."""
-    hits = sum(sum(d.stats.cache_hits.values()) for d in dispatchers)
-    misses = sum(sum(d.stats.cache_misses.values()) for d in dispatchers)
-    return hits, misses
-
-
-def warm_jit():
-    """Compile, or load from Numba's on-disk cache, every kernel signature the workflow uses.
-
-    Runs each code path once on a small problem, in this order: :meth:`SaemSampler.statistic`
-    (with the sampler's :func:`~saem_repro.kernels.build_alias` tables) on the chain MDP and
-    on the Hallway POMDP for each variant (``"infinite"`` with the workflow's ``delta``,
-    ``"finite"``, ``"terminal"``), :meth:`SaemSampler.sample_trajectories`, the exact
-    evaluation used by the SAEM loop (:func:`saem_repro.evaluation.make_value_function`)
-    and :func:`~saem_repro.kernels.uniforms_kernel`.
-
-    Returns a :class:`pandas.DataFrame` with one row per ``(kernel, model, variant)``:
-    ``seconds`` (wall time of the call), ``cache_hits`` / ``cache_misses`` (overloads of
-    ``saem_repro`` dispatchers loaded from disk / compiled during the call, inner kernels
-    included) and ``source``: ``"compiled"`` if anything was compiled, ``"cache"`` if
-    everything new came from the disk cache, ``"none"`` if nothing was compiled or loaded
-    (the signature was already in memory from an earlier row -- all models and variants
-    share one signature per kernel -- or the path has no Numba code, like the evaluation).
-    """
-    import pandas as pd
-
-    from saem_repro import evaluation
-    from saem_repro.models import chain, hallway
-
-    # The workflow's settings (config/config.yaml): chain with delta = gamma, Hallway 0.99.
-    models = ((chain(), None), (hallway(), 0.99))
-    dispatchers = _package_dispatchers()
-    rows = []
-
-    def timed(kernel: str, model_name: str, variant: str, fn) -> None:
-        before = _cache_counts(dispatchers)
-        t0 = time.perf_counter()
-        fn()
-        seconds = time.perf_counter() - t0
-        hits, misses = (a - b for a, b in zip(_cache_counts(dispatchers), before))
-        source = "compiled" if misses else ("cache" if hits else "none")
-        rows.append((kernel, model_name, variant, seconds, hits, misses, source))
-
-    for model, delta in models:
-        policy = model.uniform_policy()
-        settings = {"infinite": {"delta": delta}, "finite": {"horizon": 5}, "terminal": {}}
-        for variant, kwargs in settings.items():
-            for parallel in (False, True):
-                timed("statistic_parallel" if parallel else "statistic", model.name, variant,
-                      lambda: SaemSampler(model, variant=variant, **kwargs).statistic(
-                          policy, 8, 1, parallel=parallel))
-        sampler = SaemSampler(model, delta=delta)
-        timed("sample_trajectories", model.name, "infinite",
-              lambda: sampler.sample_trajectories(policy, 8, 1))
-        timed("evaluation", model.name, "", lambda: evaluation.make_value_function(model)(policy))
-    timed("uniforms", "", "", lambda: kernels.uniforms_kernel(np.uint64(1), 0, 4))
-    return pd.DataFrame(rows, columns=["kernel", "model", "variant", "seconds", "cache_hits",
-                                       "cache_misses", "source"])

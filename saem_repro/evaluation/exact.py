@@ -15,8 +15,6 @@ replaces ``model.R`` (e.g. ``model.scaled_rewards()`` for the likelihood in [0, 
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 import scipy.linalg
 import scipy.sparse
@@ -51,8 +49,10 @@ class PolicyError(ValueError):
 
 # -- input validation ----------------------------------------------------------------------
 
-def check_policy(policy, n_inputs: int, n_actions: int, name: str = "policy",
-                 input_kind: str = "input") -> np.ndarray:
+
+def check_policy(
+    policy, n_inputs: int, n_actions: int, name: str = "policy", input_kind: str = "input"
+) -> np.ndarray:
     """Return ``policy`` as a float64 array after checking shape and rows.
 
     ``input_kind`` ("state" / "observation") only words the error messages.
@@ -114,6 +114,7 @@ def _action_independent_O(model: TabularModel) -> bool:
 
 # -- MDP evaluation ------------------------------------------------------------------------
 
+
 def _mdp_solve(P: np.ndarray, r: np.ndarray, gamma: float, policy: np.ndarray) -> np.ndarray:
     # P_pi[s, s2] = sum_a pi(a|s) P[a, s, s2];  r_pi[s] = sum_a pi(a|s) r[s, a]
     P_pi = np.einsum("sa,ast->st", policy, P)
@@ -146,8 +147,13 @@ def _one_hot(actions: np.ndarray, n_actions: int) -> np.ndarray:
     return pol
 
 
-def optimal_mdp(model: TabularModel, method: str = "policy_iteration", rewards=None,
-                tol: float = 1e-10, max_iter: int = 100_000) -> tuple[np.ndarray, np.ndarray]:
+def optimal_mdp(
+    model: TabularModel,
+    method: str = "policy_iteration",
+    rewards=None,
+    tol: float = 1e-10,
+    max_iter: int = 100_000,
+) -> tuple[np.ndarray, np.ndarray]:
     """Optimal value ``V*`` (S,) and a deterministic optimal policy (S, A) of the MDP.
 
     ``policy_iteration`` (default, exact): evaluate by a linear solve, improve greedily;
@@ -199,6 +205,7 @@ def optimal_mdp(model: TabularModel, method: str = "policy_iteration", rewards=N
 
 # -- memoryless (finite-state-controller) evaluation ----------------------------------------
 
+
 class MemorylessEvaluator:
     """Exact value of stochastic memoryless policies ``pi(u|o)`` in a POMDP.
 
@@ -230,21 +237,23 @@ class MemorylessEvaluator:
             raise ValueError(f"reduction: expected 'auto', 'state' or 'state_action', got {reduction!r}")
         self.model = model
         self.gamma = model.discount
-        self._r = expected_reward_table(model, rewards)           # (S, A)
-        self._P = np.array(model.P)                                 # (A, S, S)
+        self._r = expected_reward_table(model, rewards)  # (S, A)
+        self._P = np.array(model.P)  # (A, S, S)
         self._start = np.array(model.start)
         S, A = model.n_states, model.n_actions
         if not model.is_pomdp:
             self.reduction = "mdp"
         elif reduction == "state" and not _action_independent_O(model):
-            raise ValueError("reduction='state' needs an observation model O that does not depend on the action")
+            raise ValueError(
+                "reduction='state' needs an observation model O that does not depend on the action"
+            )
         elif reduction == "auto":
             self.reduction = "state" if _action_independent_O(model) else "state_action"
         else:
             self.reduction = reduction
         self._eye_S = np.eye(S)
         if self.reduction == "state":
-            self._O0 = np.array(model.O[0])                         # (S, Obs)
+            self._O0 = np.array(model.O[0])  # (S, Obs)
         elif self.reduction == "state_action":
             self._O_flat = np.array(model.O).reshape(A * S, model.n_observations)
             self._Pt = np.ascontiguousarray(self._P.transpose(1, 0, 2))  # (S, A', S'')
@@ -259,12 +268,12 @@ class MemorylessEvaluator:
         S, A = self.model.n_states, self.model.n_actions
         gamma, P, r = self.gamma, self._P, self._r
         if self.reduction in ("mdp", "state"):
-            pi_s = pi if self.reduction == "mdp" else self._O0 @ pi      # (S, A)
+            pi_s = pi if self.reduction == "mdp" else self._O0 @ pi  # (S, A)
             P_pi = np.einsum("sa,ast->st", pi_s, P)
             r_pi = np.einsum("sa,sa->s", pi_s, r)
             X = scipy.linalg.solve(self._eye_S - gamma * P_pi, r_pi, check_finite=False)
-            return r + gamma * (P @ X).T                                   # (S, A)
-        M = (self._O_flat @ pi).reshape(A, S, A)                           # M[u, s, u']
+            return r + gamma * (P @ X).T  # (S, A)
+        M = (self._O_flat @ pi).reshape(A, S, A)  # M[u, s, u']
         # K[(u,s), (u',s'')] = M[u,s,u'] P[u',s,s'']
         K = (M[:, :, :, None] * self._Pt[None, :, :, :]).reshape(A * S, A * S)
         c = np.einsum("asb,sb->as", M, r).reshape(A * S)
@@ -287,7 +296,7 @@ class MemorylessEvaluator:
         if self.reduction == "mdp":
             pi0 = pi
         elif self.reduction == "state":
-            pi0 = self._O0 @ pi            # Z0 = O[0] when O ignores the action
+            pi0 = self._O0 @ pi  # Z0 = O[0] when O ignores the action
         else:
             pi0 = self._Z0 @ pi
         # sum_o Z0(s,o) V(s,o) = sum_u (Z0 pi)(s,u) W(s,u)
@@ -314,12 +323,12 @@ class PairEvaluator:
             raise ValueError("PairEvaluator: model has no observation model O (use mdp_policy_value)")
         self.model = model
         P, O = model.P, model.O
-        S, A, n_obs = model.n_states, model.n_actions, model.n_observations
+        S, _A, n_obs = model.n_states, model.n_actions, model.n_observations
         self._r = expected_reward_table(model, rewards)
         Z0 = model.initial_observation
 
         # States reachable from the start support under any actions.
-        any_step = (P > 0).any(axis=0)                                  # (S, S)
+        any_step = (P > 0).any(axis=0)  # (S, S)
         reach = model.start > 0
         while True:
             nxt = reach | any_step[reach].any(axis=0)
@@ -336,7 +345,7 @@ class PairEvaluator:
         index[ps, po] = np.arange(n_pairs)
 
         # Policy-independent transition entries e = (u, s, s', o') with P*O > 0, by s.
-        T = P[:, :, :, None] * O[:, None, :, :]                            # (A, S, S', O')
+        T = P[:, :, :, None] * O[:, None, :, :]  # (A, S, S', O')
         eu, es, es2, eo2 = np.nonzero(T)
         coef = T[eu, es, es2, eo2]
         order = np.argsort(es, kind="stable")
@@ -404,6 +413,7 @@ def make_value_function(model: TabularModel, rewards=None):
 
 # -- finite-horizon reward expectations ------------------------------------------------------
 
+
 def expected_rewards(model: TabularModel, policy, horizon: int, rewards=None) -> np.ndarray:
     """``E[r_t; pi]`` for ``t = 0..horizon`` (shape ``(horizon + 1,)``).
 
@@ -434,10 +444,10 @@ def expected_rewards(model: TabularModel, policy, horizon: int, rewards=None) ->
         return out
     pi = _check_memoryless_policy(model, policy)
     O = model.O
-    d = model.start[:, None] * model.initial_observation      # (S, Obs)
+    d = model.start[:, None] * model.initial_observation  # (S, Obs)
     for t in range(horizon + 1):
-        q = d @ pi                                              # q(s,u) = P(x_t = s, u_t = u)
+        q = d @ pi  # q(s,u) = P(x_t = s, u_t = u)
         out[t] = np.einsum("su,su->", q, r)
-        arrive = np.einsum("su,ust->ut", q, P)                  # P(u_t = u, x_{t+1} = s')
+        arrive = np.einsum("su,ust->ut", q, P)  # P(u_t = u, x_{t+1} = s')
         d = np.einsum("ut,uto->to", arrive, O)
     return out

@@ -1,0 +1,1 @@
+"""Evaluation: exact values of policies (linear systems) and Monte Carlo simulation."""

@@ -1,0 +1,1 @@
+"""Learners: model-free algorithms that improve a policy from sampled trajectories (SAEM today)."""

@@ -1,0 +1,1 @@
+"""Policies: tabular (memoryless) policies and their one validity check; finite-state controllers."""
