@@ -1,4 +1,4 @@
-"""Models: the tabular model type, the chain MDP, the Hallway POMDP, ``.pomdp`` files."""
+"""Models: the tabular model type, the chain MDP, the Hallway and Tiger POMDPs, ``.pomdp`` files."""
 
 from __future__ import annotations
 
@@ -7,11 +7,12 @@ from pathlib import Path
 from saem_repro.models.chain import chain
 from saem_repro.models.hallway import hallway
 from saem_repro.models.tabular import ModelError, TabularModel
+from saem_repro.models.tiger import tiger
 
-__all__ = ["TabularModel", "ModelError", "chain", "hallway", "load_env", "ENV_NAMES"]
+__all__ = ["TabularModel", "ModelError", "chain", "hallway", "tiger", "load_env", "ENV_NAMES"]
 
 #: Built-in environments selectable by name (``--env``); anything else is a file path.
-ENV_NAMES = ("chain", "hallway")
+ENV_NAMES = ("chain", "hallway", "tiger")
 
 
 def load_env(env: str | Path) -> TabularModel:
@@ -20,6 +21,8 @@ def load_env(env: str | Path) -> TabularModel:
         return chain()
     if str(env) == "hallway":
         return hallway()
+    if str(env) == "tiger":
+        return tiger()
     path = Path(env)
     if path.suffix != ".pomdp":
         raise ValueError(f"unknown env {str(env)!r}: expected one of {', '.join(ENV_NAMES)} or a .pomdp file")
