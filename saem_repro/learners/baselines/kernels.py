@@ -1,0 +1,283 @@
+"""Numba kernels of the model-free baselines: MC control, Q-learning, Sarsa(lambda), REINFORCE.
+
+Every method consumes the same kind of data as SAEM (:mod:`saem_repro.sampling.kernels`):
+episodes ``i = 0, 1, ...`` that start from the start distribution, each drawn from its own
+xoshiro256** stream ``trajectory_seed(key, i)``, with a geometric length
+``T ~ (1 - delta) delta^T`` (the first uniform of the stream) and the same model tables
+and alias draws. Per step ``t`` the uniforms are used in SAEM's order: the action ``u_t``,
+the next state ``s_{t+1}``, and for a POMDP the next observation ``o_{t+1}``, which is
+drawn at the last step too (the bootstrapping methods need it; SAEM stops one draw
+earlier). The policy input ``x_t`` is the state of an MDP and the current observation of
+a POMDP (memoryless policies); Hallway's reset after the goal is part of its ``P``.
+
+Discounting. Rewards are the model's scaled rewards ``r_t`` in [0, 1]. A truncated episode
+is not a terminal event: with ``rho = gamma / delta`` the return
+
+    G_t = sum_{k=t}^{T} rho^(k-t) r_k                                         (MC)
+
+is, by the memorylessness of the geometric length, an unbiased estimate of the discounted
+return-to-go ``E[sum_k gamma^(k-t) r_k | history up to (x_t, u_t)]`` (for ``delta = gamma``,
+as on the chain, ``rho = 1``). The bootstrapping methods use ``gamma`` in their targets and
+bootstrap at the truncation as at any other step.
+
+Actions are drawn by inverting the cumulative behaviour distribution of the current row
+with the action uniform (one uniform per action, as SAEM). Behaviour distributions:
+
+* epsilon-greedy: ``p(u) = eps / A + (1 - eps) 1[u in argmax] / |argmax|`` (ties share the
+  greedy mass, so no extra uniform and no index bias);
+* softmax: ``p(u) ∝ exp((Q(x, u) - max_v Q(x, v)) / tau)``.
+
+Method codes and the hyper-parameter vector ``hp`` (float64, length 6):
+
+* ``MC`` (every-visit Monte Carlo control): ``hp = (kind, eps|tau, alpha, -, -, -)``;
+  after each episode, backwards over its visits, ``N += 1`` and
+  ``Q += a (G_t - Q)`` with ``a = 1/N(x, u)`` when ``alpha == 0`` (the sample mean of all
+  returns observed) or the constant ``alpha``.
+* ``QLEARNING``: ``hp = (0, eps, alpha, -, -, -)``, after each transition
+  ``Q(x,u) += alpha (r + gamma max_v Q(x', v) - Q(x,u))``.
+* ``SARSA`` (memoryless Sarsa(lambda) with replacing traces, Loch & Singh 1998):
+  ``hp = (0, eps, alpha, lam, -, -)``; ``d = r + gamma Q(x', u') - Q(x, u)``,
+  ``e(x, .) = 0, e(x, u) = 1`` (replacing), ``Q += alpha d e``, ``e *= gamma lam``; ``u'`` is
+  drawn from the behaviour at ``x'`` before the update. At the truncation no ``u'`` is
+  drawn: the target uses the behaviour expectation ``sum_v p(v|x') Q(x', v)``. Traces
+  start at zero in every episode.
+* ``REINFORCE`` (softmax policy ``pi(u|x) ∝ exp(theta(x, u))`` with a per-input baseline):
+  ``hp = (1, 1, alpha, -, beta, -)``; after each episode, with ``theta`` and ``b`` as they
+  were during it, ``theta += alpha sum_t rho^t (G_t - b(x_t)) (e_{u_t} - pi(.|x_t))``
+  (the likelihood-ratio gradient of ``V = E[sum_t gamma^t r_t]``; ``rho^t`` makes the
+  truncated sum unbiased) and then ``b(x_t) += beta (G_t - b(x_t))`` for every visit.
+  ``Q`` holds ``theta``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from saem_repro.sampling.kernels import (
+    VARIANT_INFINITE,
+    alias_draw,
+    next_uniform,
+    trajectory_length,
+    trajectory_seed,
+)
+
+MC = 0
+QLEARNING = 1
+SARSA = 2
+REINFORCE = 3
+
+KIND_EPSILON = 0
+KIND_SOFTMAX = 1
+
+#: Length of the hyper-parameter vector ``hp``.
+N_HP = 6
+
+
+@njit(cache=True)
+def behaviour_row(kind, param, q, x, n_actions, out):
+    """Behaviour distribution of input ``x`` into ``out`` (length ``A``); see module doc."""
+    base = x * n_actions
+    best = q[base]
+    for a in range(1, n_actions):
+        if q[base + a] > best:
+            best = q[base + a]
+    if kind == KIND_EPSILON:
+        n_best = 0
+        for a in range(n_actions):
+            if q[base + a] == best:
+                n_best += 1
+        share = (1.0 - param) / n_best
+        for a in range(n_actions):
+            out[a] = param / n_actions + (share if q[base + a] == best else 0.0)
+    else:
+        total = 0.0
+        for a in range(n_actions):
+            out[a] = math.exp((q[base + a] - best) / param)
+            total += out[a]
+        for a in range(n_actions):
+            out[a] /= total
+
+
+@njit(cache=True)
+def draw_action(p, n_actions, u):
+    """Inverse-CDF draw: the first ``a`` with ``u * sum(p) < p_0 + ... + p_a``."""
+    total = 0.0
+    for a in range(n_actions):
+        total += p[a]
+    target = u * total
+    acc = 0.0
+    for a in range(n_actions - 1):
+        acc += p[a]
+        if target < acc:
+            return a
+    return n_actions - 1
+
+
+@njit(cache=True)
+def run_episodes(
+    method,
+    hp,
+    key,
+    first_episode,
+    steps_done,
+    stop_at,
+    log_delta,
+    rho,
+    gamma,
+    n_states,
+    n_actions,
+    is_pomdp,
+    layout,
+    tab_thr,
+    tab_out,
+    tab_alt,
+    r01,
+    q,
+    visits,
+    aux,
+):
+    """Run episodes ``first_episode, first_episode + 1, ...`` while the total step count
+    stays ``<= stop_at``; returns ``(next_episode, steps_done)``.
+
+    ``q`` (flat ``X * A``: action values, or ``theta`` for REINFORCE), ``visits`` (flat
+    ``X * A`` counts, int64) and ``aux`` (flat, ``X * A`` traces for Sarsa, ``X``
+    baselines for REINFORCE) are updated in place. An episode is run only if it fits the
+    budget entirely (its length is the first draw of its stream, so this is known before
+    it starts); the first episode that does not fit is left for the next call.
+    ``layout``/``tab_*``/``r01`` are :class:`saem_repro.sampling.sampler.SaemSampler`'s
+    model tables.
+    """
+    kind = np.int64(hp[0])
+    param = hp[1]
+    alpha = hp[2]
+    lam = hp[3]
+    beta = hp[4]
+    start_off = layout[0]
+    start_w = layout[1]
+    p_off = layout[2]
+    p_w = layout[3]
+    o_off = layout[4]
+    o_w = layout[5]
+    z_off = layout[6]
+    z_w = layout[7]
+    n_inputs_actions = q.size
+    p = np.empty(n_actions)
+    p_next = np.empty(n_actions)
+    cap = 256
+    buf_x = np.empty(cap, dtype=np.int64)
+    buf_u = np.empty(cap, dtype=np.int64)
+    buf_r = np.empty(cap)
+    grad = np.zeros(n_inputs_actions) if method == REINFORCE else np.zeros(0)
+    a = 0
+    i = first_episode
+    while True:
+        s0, s1, s2, s3 = trajectory_seed(key, i)
+        T, s0, s1, s2, s3 = trajectory_length(VARIANT_INFINITE, log_delta, 0, s0, s1, s2, s3)
+        if steps_done + T + 1 > stop_at:
+            break
+        if T + 1 > cap:
+            cap = max(2 * cap, T + 1)
+            buf_x = np.empty(cap, dtype=np.int64)
+            buf_u = np.empty(cap, dtype=np.int64)
+            buf_r = np.empty(cap)
+        u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
+        s = alias_draw(tab_thr, tab_out, tab_alt, start_off, start_w, u)
+        if is_pomdp:
+            u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
+            x = alias_draw(tab_thr, tab_out, tab_alt, z_off + s * z_w, z_w, u)
+        else:
+            x = s
+        if method == SARSA:
+            for j in range(n_inputs_actions):
+                aux[j] = 0.0
+            behaviour_row(KIND_EPSILON, param, q, x, n_actions, p)
+            u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
+            a = draw_action(p, n_actions, u)
+        for t in range(T + 1):
+            if method != SARSA:
+                behaviour_row(kind, param, q, x, n_actions, p)
+                u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
+                a = draw_action(p, n_actions, u)
+            u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
+            row = a * n_states + s
+            s_next = alias_draw(tab_thr, tab_out, tab_alt, p_off + row * p_w, p_w, u)
+            r = r01[row * n_states + s_next]
+            if is_pomdp:
+                u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
+                x_next = alias_draw(tab_thr, tab_out, tab_alt, o_off + (a * n_states + s_next) * o_w, o_w, u)
+            else:
+                x_next = s_next
+            xa = x * n_actions + a
+            if method != MC:
+                visits[xa] += 1
+            if method == QLEARNING:
+                nb = x_next * n_actions
+                best = q[nb]
+                for v in range(1, n_actions):
+                    if q[nb + v] > best:
+                        best = q[nb + v]
+                q[xa] += alpha * (r + gamma * best - q[xa])
+            elif method == SARSA:
+                behaviour_row(KIND_EPSILON, param, q, x_next, n_actions, p_next)
+                nb = x_next * n_actions
+                if t < T:
+                    u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
+                    a_next = draw_action(p_next, n_actions, u)
+                    target = q[nb + a_next]
+                else:
+                    a_next = 0
+                    target = 0.0
+                    for v in range(n_actions):
+                        target += p_next[v] * q[nb + v]
+                d = r + gamma * target - q[xa]
+                base = x * n_actions
+                for v in range(n_actions):
+                    aux[base + v] = 0.0
+                aux[xa] = 1.0
+                decay = gamma * lam
+                for j in range(n_inputs_actions):
+                    if aux[j] != 0.0:
+                        q[j] += alpha * d * aux[j]
+                        aux[j] *= decay
+                a = a_next
+            else:
+                buf_x[t] = x
+                buf_u[t] = a
+                buf_r[t] = r
+            s = s_next
+            x = x_next
+        steps_done += T + 1
+        i += 1
+        if method == MC:
+            g = 0.0
+            for t in range(T, -1, -1):
+                g = buf_r[t] + rho * g
+                xa = buf_x[t] * n_actions + buf_u[t]
+                # Counted here, in the order of the updates, so that 1/N makes Q(x, u)
+                # the running mean of every return observed for (x, u).
+                visits[xa] += 1
+                step = 1.0 / visits[xa] if alpha == 0.0 else alpha
+                q[xa] += step * (g - q[xa])
+        elif method == REINFORCE:
+            for j in range(n_inputs_actions):
+                grad[j] = 0.0
+            g = 0.0
+            for t in range(T, -1, -1):
+                g = buf_r[t] + rho * g
+                x_t = buf_x[t]
+                behaviour_row(KIND_SOFTMAX, 1.0, q, x_t, n_actions, p)
+                coef = rho**t * (g - aux[x_t])
+                base = x_t * n_actions
+                for v in range(n_actions):
+                    grad[base + v] -= coef * p[v]
+                grad[base + buf_u[t]] += coef
+            g = 0.0
+            for t in range(T, -1, -1):
+                g = buf_r[t] + rho * g
+                aux[buf_x[t]] += beta * (g - aux[buf_x[t]])
+            for j in range(n_inputs_actions):
+                q[j] += alpha * grad[j]
+    return i, steps_done

@@ -1,0 +1,153 @@
+"""Plain-Python reference of the baseline kernels (test oracle, ~10^5 steps/s).
+
+Written from the equations in :mod:`saem_repro.learners.baselines.kernels`, not from the
+kernel code: an episode is an explicit loop over Python floats that reads its uniforms
+from the project's stream (:func:`saem_repro.sampling.kernels.uniforms_kernel`, the same
+``trajectory_seed(key, i)`` streams) and draws outcomes from the same alias tables with a
+Python transcription of the alias rule. Given the same inputs it must produce the same
+trajectories (hence the same visit counts) and the same tables up to rounding.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from saem_repro.learners.baselines.runner import METHODS, _hyper
+from saem_repro.models.tabular import TabularModel
+from saem_repro.sampling import kernels as sk
+from saem_repro.sampling.sampler import SaemSampler, iteration_key
+
+
+class _Stream:
+    """The uniforms of one episode stream, consumed in order."""
+
+    def __init__(self, key: np.uint64, i: int, n: int) -> None:
+        self._u = [float(v) for v in sk.uniforms_kernel(key, i, n)]
+        self._k = 0
+
+    def __call__(self) -> float:
+        u = self._u[self._k]
+        self._k += 1
+        return u
+
+
+def _alias(tables, offset: int, width: int, u: float) -> int:
+    """Column ``j = floor(u w)``; keep its outcome if the fraction is below the threshold."""
+    thr, out, alt = tables
+    v = u * width
+    j = min(int(v), width - 1)
+    return int(out[offset + j]) if v - j < thr[offset + j] else int(alt[offset + j])
+
+
+def _behaviour(kind: int, param: float, row: list[float]) -> list[float]:
+    A = len(row)
+    best = max(row)
+    if kind == 0:
+        ties = [a for a in range(A) if row[a] == best]
+        return [param / A + ((1.0 - param) / len(ties) if row[a] == best else 0.0) for a in range(A)]
+    z = [math.exp((v - best) / param) for v in row]
+    return [v / sum(z) for v in z]
+
+
+def _draw(p: list[float], u: float) -> int:
+    target, acc = u * sum(p), 0.0
+    for a, pa in enumerate(p[:-1]):
+        acc += pa
+        if target < acc:
+            return a
+    return len(p) - 1
+
+
+def reference_run(
+    model: TabularModel, method: str, *, seed: int, n_episodes: int, delta=None, q0: float = 0.0, **hyper
+):
+    """``(q, visits, aux, env_steps)`` after ``n_episodes`` episodes of ``method``."""
+    meth = METHODS[method]
+    h, hp = _hyper(meth, hyper)
+    kind, param = int(hp[0]), float(hp[1])
+    sampler = SaemSampler(model, variant="infinite", delta=delta)
+    tables = sampler._tables
+    lay = [int(v) for v in sampler._layout]
+    r01 = sampler._r01
+    S, A, X = model.n_states, model.n_actions, model.n_policy_inputs
+    gamma, d = float(model.discount), float(sampler.delta)
+    rho = gamma / d
+    reinforce = method == "reinforce"
+    Q = [[0.0 if reinforce else float(q0)] * A for _ in range(X)]
+    N = [[0] * A for _ in range(X)]
+    base = [0.0] * X
+    E = [[0.0] * A for _ in range(X)]
+    key = np.uint64(iteration_key(seed, 0))
+    steps = 0
+    for i in range(n_episodes):
+        u0 = float(sk.uniforms_kernel(key, i, 1)[0])
+        T = math.floor(math.log1p(-u0) / math.log(d))
+        rnd = _Stream(key, i, 3 * T + 6)
+        rnd()
+        s = _alias(tables, lay[0], lay[1], rnd())
+        x = _alias(tables, lay[6] + s * lay[7], lay[7], rnd()) if model.is_pomdp else s
+        E = [[0.0] * A for _ in range(X)]
+        if method == "sarsa_lambda":
+            a = _draw(_behaviour(0, param, Q[x]), rnd())
+        episode = []
+        for t in range(T + 1):
+            if method != "sarsa_lambda":
+                p = _behaviour(1 if reinforce else kind, 1.0 if reinforce else param, Q[x])
+                a = _draw(p, rnd())
+            s2 = _alias(tables, lay[2] + (a * S + s) * lay[3], lay[3], rnd())
+            r = float(r01[(a * S + s) * S + s2])
+            x2 = _alias(tables, lay[4] + (a * S + s2) * lay[5], lay[5], rnd()) if model.is_pomdp else s2
+            if method == "qlearning":
+                N[x][a] += 1
+                Q[x][a] += h["alpha"] * (r + gamma * max(Q[x2]) - Q[x][a])
+            elif method == "sarsa_lambda":
+                N[x][a] += 1
+                p2 = _behaviour(0, param, Q[x2])
+                if t < T:
+                    a2 = _draw(p2, rnd())
+                    target = Q[x2][a2]
+                else:
+                    a2 = 0
+                    target = sum(pv * qv for pv, qv in zip(p2, Q[x2]))
+                err = r + gamma * target - Q[x][a]
+                E[x] = [0.0] * A
+                E[x][a] = 1.0
+                for y in range(X):
+                    for v in range(A):
+                        if E[y][v] != 0.0:
+                            Q[y][v] += h["alpha"] * err * E[y][v]
+                            E[y][v] *= gamma * h["lam"]
+                a = a2
+            else:
+                episode.append((x, a, r))
+            s, x = s2, x2
+        steps += T + 1
+        returns = [0.0] * (T + 1)
+        g = 0.0
+        for t in range(T, -1, -1):
+            g = episode[t][2] + rho * g if episode else 0.0
+            returns[t] = g
+        if method in ("mc_egreedy", "mc_softmax"):
+            for t in range(T, -1, -1):
+                x_t, a_t, _ = episode[t]
+                N[x_t][a_t] += 1
+                step = 1.0 / N[x_t][a_t] if h["alpha"] == 0.0 else h["alpha"]
+                Q[x_t][a_t] += step * (returns[t] - Q[x_t][a_t])
+        elif reinforce:
+            grad = [[0.0] * A for _ in range(X)]
+            for t in range(T, -1, -1):
+                x_t, a_t, _ = episode[t]
+                N[x_t][a_t] += 1
+                p = _behaviour(1, 1.0, Q[x_t])
+                c = rho**t * (returns[t] - base[x_t])
+                for v in range(A):
+                    grad[x_t][v] += c * ((1.0 if v == a_t else 0.0) - p[v])
+            for t in range(T, -1, -1):
+                base[episode[t][0]] += h["beta"] * (returns[t] - base[episode[t][0]])
+            for y in range(X):
+                for v in range(A):
+                    Q[y][v] += h["alpha"] * grad[y][v]
+    aux = np.array(base) if reinforce else np.array(E).reshape(-1)
+    return np.array(Q), np.array(N), aux, steps
