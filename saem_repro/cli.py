@@ -15,36 +15,35 @@ import argparse
 import sys
 from pathlib import Path
 
+from saem_repro.errors import ArgumentError, SaemReproError, check_int
 from saem_repro.io import atomic_path, write_policy_csv
-
-
-class CliError(Exception):
-    """A user error: printed as one line, exit code 2."""
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line instead of usage + message
-        raise CliError(f"{self.prog}: error: {message}")
+        exc = ArgumentError(message)
+        exc.prog = self.prog
+        raise exc
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
-    return value
+def _int_type(low: int):
+    """An argparse ``type`` that parses an integer and checks it with :func:`check_int`."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        try:
+            return check_int("value", value, low=low)
+        except ArgumentError as exc:
+            raise argparse.ArgumentTypeError(str(exc).removeprefix("value: ")) from None
+
+    return parse
 
 
-def _nonnegative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
+_positive_int = _int_type(1)
+_nonnegative_int = _int_type(0)
 
 
 def _build_parser() -> _Parser:
@@ -97,19 +96,16 @@ def _cmd_run(args: argparse.Namespace) -> None:
 
     from saem_repro.learners.saem import DEFAULT_SCHEDULE, parse_schedule, run_saem
     from saem_repro.models import load_env
-    from saem_repro.models.pomdp_format import PomdpFormatError
 
     out = Path(args.out)
     if out.suffix not in (".parquet", ".csv"):
-        raise CliError(f"saem-repro run: error: --out {args.out!r}: expected a .parquet or .csv file")
+        raise ArgumentError(f"--out {args.out!r}: expected a .parquet or .csv file")
     if args.policy_out is not None and Path(args.policy_out).suffix != ".csv":
-        raise CliError(f"saem-repro run: error: --policy-out {args.policy_out!r}: expected a .csv file")
+        raise ArgumentError(f"--policy-out {args.policy_out!r}: expected a .csv file")
     try:
         model = load_env(args.env)
-    except PomdpFormatError as exc:
-        raise CliError(f"saem-repro run: error: --env: {exc}") from None
-    except (OSError, ValueError) as exc:
-        raise CliError(f"saem-repro run: error: --env {args.env!r}: {exc}") from None
+    except (SaemReproError, OSError) as exc:
+        raise ArgumentError(f"--env {args.env!r}: {exc}") from None
     defaults = ENV_DEFAULTS.get(str(args.env), FILE_DEFAULTS)
     iterations = args.iterations if args.iterations is not None else defaults["iterations"]
     delta = args.delta if args.delta is not None else defaults["delta"]
@@ -117,19 +113,19 @@ def _cmd_run(args: argparse.Namespace) -> None:
         delta = model.discount
     gamma = model.discount
     if not (gamma < delta < 1.0 or np.isclose(delta, gamma, rtol=0, atol=1e-12)):
-        raise CliError(
-            f"saem-repro run: error: --delta {delta!r}: must satisfy gamma < delta < 1 (gamma = {gamma}), "
+        raise ArgumentError(
+            f"--delta {delta!r}: must satisfy gamma < delta < 1 (gamma = {gamma}), "
             f"or equal gamma (the constant-b limit)"
         )
     schedule = args.schedule or DEFAULT_SCHEDULE
     try:
         parse_schedule(schedule)
-    except ValueError as exc:
-        raise CliError(f"saem-repro run: error: --schedule: {exc}") from None
+    except SaemReproError as exc:
+        raise ArgumentError(f"--schedule: {exc}") from None
     if args.variant == "finite" and args.horizon is None:
-        raise CliError("saem-repro run: error: --variant finite needs --horizon")
+        raise ArgumentError("--variant finite needs --horizon")
     if args.q0 < 0:
-        raise CliError(f"saem-repro run: error: --q0 {args.q0!r}: must be >= 0")
+        raise ArgumentError(f"--q0 {args.q0!r}: must be >= 0")
 
     bar = tqdm(
         total=iterations,
@@ -189,11 +185,16 @@ def _cmd_hallway_model(args: argparse.Namespace) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = _build_parser()
+    command = None
     try:
         args = parser.parse_args(argv)
-        {"run": _cmd_run, "hallway-model": _cmd_hallway_model, "warm-jit": _cmd_warm_jit}[args.command](args)
-    except CliError as exc:
-        print(str(exc).splitlines()[0], file=sys.stderr)
+        command = args.command
+        {"run": _cmd_run, "hallway-model": _cmd_hallway_model, "warm-jit": _cmd_warm_jit}[command](args)
+    except (SaemReproError, OSError) as exc:
+        # The one place a user error becomes its one-line message and exit status 2.
+        prog = getattr(exc, "prog", None) or " ".join(filter(None, ("saem-repro", command)))
+        lines = str(exc).splitlines() or [type(exc).__name__]
+        print(f"{prog}: error: {lines[0]}", file=sys.stderr)
         return 2
     return 0
 

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 from typing import Any
 
+from saem_repro.errors import ConfigError
+
+__all__ = ["ConfigError", "check_schema", "check_config", "resolve_delta", "run_targets"]
+
 #: Discount factor of each built-in experiment (Section 6 of the paper).
 ENV_DISCOUNT = {"chain": 0.99, "hallway": 0.95}
-
-
-class ConfigError(ValueError):
-    """The workflow configuration is inconsistent; the message names the key."""
 
 
 def check_schema(config: dict, schema_path) -> None:

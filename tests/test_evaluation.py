@@ -348,7 +348,7 @@ def test_bad_policies_are_rejected_with_clear_errors(hallway):
         policy_value(m, bad)
     neg = m.uniform_policy()
     neg[1] = [1.5, -0.5]
-    with pytest.raises(PolicyError, match=r"policy\[\(1, 1\)\] = -0.5 is negative"):
+    with pytest.raises(PolicyError, match=r"policy\[1, 1\] = -0.5 is negative"):
         mdp_policy_value(m, neg)
     nan = m.uniform_policy()
     nan[0, 0] = np.nan

@@ -583,7 +583,7 @@ def _bad_policies():
         (pi[:4], "policy: expected shape"),
         (pi.T, "policy: expected shape"),
         (negative, r"policy\[1, 1\] .* negative"),
-        (not_one, "policy row 2 sums to"),
+        (not_one, "policy row state=2 sums to"),
         (nan, r"policy\[0, 1\].*not finite"),
     ]
 

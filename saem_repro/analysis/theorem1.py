@@ -25,8 +25,8 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 
+from saem_repro.errors import ArgumentError, check_int, check_real
 from saem_repro.evaluation.exact import (
-    _check_memoryless_policy,
     expected_reward_table,
     expected_rewards,
     policy_value,
@@ -34,6 +34,7 @@ from saem_repro.evaluation.exact import (
 from saem_repro.evaluation.simulate import VectorSimulator
 from saem_repro.io import atomic_path, write_text_atomic
 from saem_repro.models.tabular import TabularModel
+from saem_repro.policies.tabular import check_memoryless_policy
 
 __all__ = [
     "LikelihoodResult",
@@ -72,12 +73,14 @@ class MCResult(NamedTuple):
 
 
 def check_delta(model: TabularModel, delta) -> float:
-    """``delta`` as a float, or a ValueError unless ``gamma < delta < 1`` (Theorem 1)."""
-    d = float(delta)
+    """``delta`` as a float, or an :class:`~saem_repro.errors.ArgumentError` unless ``gamma < delta < 1`` (Theorem 1)."""
     gamma = model.discount
-    if not (math.isfinite(d) and gamma < d < 1.0):
-        raise ValueError(f"delta: Theorem 1 needs gamma < delta < 1 (gamma = {gamma:g}), got {delta!r}")
-    return d
+    try:
+        return check_real("delta", delta, low=gamma, high=1.0, low_open=True, high_open=True)
+    except ArgumentError:
+        raise ArgumentError(
+            f"delta: Theorem 1 needs gamma < delta < 1 (gamma = {gamma:g}), got {delta!r}"
+        ) from None
 
 
 def truncation_horizon(ratio: float, tol: float) -> int:
@@ -152,10 +155,8 @@ def mixture_likelihood_mc(
     ``confidence``. ``seed`` is anything :func:`numpy.random.default_rng` accepts.
     """
     d = check_delta(model, delta)
-    n = int(n_samples)
-    if n < 1:
-        raise ValueError(f"n_samples: must be >= 1, got {n_samples!r}")
-    pi = _check_memoryless_policy(model, policy)
+    n = check_int("n_samples", n_samples, low=1)
+    pi = check_memoryless_policy(model, policy)
     rng = np.random.default_rng(seed)
     gamma = model.discount
     # numpy's geometric counts trials up to the first success (>= 1); ours start at 0.
@@ -192,7 +193,7 @@ def theorem1_policies(
     for i in range(int(n_random)):
         out[f"dirichlet-{i + 1}"] = rng.dirichlet(np.ones(model.n_actions), size=shape[0])
     if learned is not None:
-        out["learned"] = _check_memoryless_policy(model, learned).copy()
+        out["learned"] = check_memoryless_policy(model, learned).copy()
     return out
 
 

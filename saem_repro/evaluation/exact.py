@@ -20,7 +20,13 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
-from saem_repro.models.tabular import TabularModel
+from saem_repro.models.tabular import TabularModel, check_rewards
+from saem_repro.policies.tabular import (
+    PolicyError,
+    check_memoryless_policy,
+    check_policy,
+    check_state_policy,
+)
 
 __all__ = [
     "PolicyError",
@@ -38,72 +44,12 @@ __all__ = [
     "expected_rewards",
 ]
 
-#: Policy rows must sum to one within this absolute tolerance. Learned policies are
-#: normalised in floating point (errors ~1e-15); 1e-8 still rejects any real mistake.
-POLICY_ROW_ATOL = 1e-8
-
-
-class PolicyError(ValueError):
-    """A policy table has the wrong shape or a row is not a distribution."""
-
-
-# -- input validation ----------------------------------------------------------------------
-
-
-def check_policy(
-    policy, n_inputs: int, n_actions: int, name: str = "policy", input_kind: str = "input"
-) -> np.ndarray:
-    """Return ``policy`` as a float64 array after checking shape and rows.
-
-    ``input_kind`` ("state" / "observation") only words the error messages.
-    """
-    arr = np.asarray(policy, dtype=np.float64)
-    if arr.shape != (n_inputs, n_actions):
-        raise PolicyError(
-            f"{name}: expected shape ({n_inputs}, {n_actions}) = ({input_kind}s, actions), got {arr.shape}"
-        )
-    if not np.all(np.isfinite(arr)):
-        idx = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
-        raise PolicyError(f"{name}[{idx}] is not finite")
-    neg = np.argwhere(arr < 0.0)
-    if neg.size:
-        idx = tuple(int(i) for i in neg[0])
-        raise PolicyError(f"{name}[{idx}] = {float(arr[idx])!r} is negative")
-    sums = arr.sum(axis=1)
-    off = np.flatnonzero(np.abs(sums - 1.0) > POLICY_ROW_ATOL)
-    if off.size:
-        row = int(off[0])
-        raise PolicyError(
-            f"{name} row {input_kind}={row} sums to {sums[row]:.12g}, not 1 (tolerance {POLICY_ROW_ATOL:g})"
-        )
-    return arr
-
-
-def _check_state_policy(model: TabularModel, policy) -> np.ndarray:
-    return check_policy(policy, model.n_states, model.n_actions, input_kind="state")
-
-
-def _check_memoryless_policy(model: TabularModel, policy) -> np.ndarray:
-    kind = "observation" if model.is_pomdp else "state"
-    return check_policy(policy, model.n_policy_inputs, model.n_actions, input_kind=kind)
-
-
-def _rewards(model: TabularModel, rewards) -> np.ndarray:
-    if rewards is None:
-        return model.R
-    arr = np.asarray(rewards, dtype=np.float64)
-    if arr.shape != model.R.shape:
-        raise ValueError(f"rewards: expected shape {model.R.shape} like model.R, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError("rewards: contains non-finite values")
-    return arr
-
 
 def expected_reward_table(model: TabularModel, rewards=None) -> np.ndarray:
     """``r[s, a] = sum_s2 P[a, s, s2] R[a, s, s2]`` for ``rewards`` (default ``model.R``)."""
     if rewards is None:
         return np.array(model.r)
-    return np.einsum("ast,ast->sa", model.P, _rewards(model, rewards))
+    return np.einsum("ast,ast->sa", model.P, check_rewards(model, rewards))
 
 
 def _action_independent_O(model: TabularModel) -> bool:
@@ -130,7 +76,7 @@ def mdp_policy_value(model: TabularModel, policy, rewards=None) -> np.ndarray:
     For a POMDP model this evaluates the underlying fully observable MDP (the policy
     sees the state), which gives e.g. an upper bound for memoryless policies.
     """
-    pi = _check_state_policy(model, policy)
+    pi = check_state_policy(model, policy)
     return _mdp_solve(model.P, expected_reward_table(model, rewards), model.discount, pi)
 
 
@@ -261,7 +207,7 @@ class MemorylessEvaluator:
             self._eye_AS = np.eye(A * S)
 
     def _check(self, policy) -> np.ndarray:
-        return _check_memoryless_policy(self.model, policy)
+        return check_memoryless_policy(self.model, policy)
 
     def _solve_W(self, pi: np.ndarray) -> np.ndarray:
         """``W(s,u)``: value of taking ``u`` in ``s`` (before the next observation)."""
@@ -369,7 +315,7 @@ class PairEvaluator:
 
     def pair_values(self, policy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(states, observations, V)`` for every reachable pair."""
-        pi = _check_memoryless_policy(self.model, policy)
+        pi = check_memoryless_policy(self.model, policy)
         data = self._coef * pi[self._pol_o, self._pol_u]
         K = scipy.sparse.csr_matrix((data, (self._rows, self._cols)), shape=(self.n_pairs,) * 2)
         b = np.einsum("iu,iu->i", pi[self._po], self._r[self._ps])
@@ -434,7 +380,7 @@ def expected_rewards(model: TabularModel, policy, horizon: int, rewards=None) ->
     P = model.P
     out = np.empty(horizon + 1)
     if not model.is_pomdp:
-        pi = _check_state_policy(model, policy)
+        pi = check_state_policy(model, policy)
         P_pi = np.einsum("sa,ast->st", pi, P)
         r_pi = np.einsum("sa,sa->s", pi, r)
         d = np.array(model.start)
@@ -442,7 +388,7 @@ def expected_rewards(model: TabularModel, policy, horizon: int, rewards=None) ->
             out[t] = d @ r_pi
             d = d @ P_pi
         return out
-    pi = _check_memoryless_policy(model, policy)
+    pi = check_memoryless_policy(model, policy)
     O = model.O
     d = model.start[:, None] * model.initial_observation  # (S, Obs)
     for t in range(horizon + 1):

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from saem_repro.evaluation.exact import _check_memoryless_policy, _rewards
-from saem_repro.models.tabular import TabularModel
+from saem_repro.models.tabular import TabularModel, check_rewards
+from saem_repro.policies.tabular import check_memoryless_policy
 
 __all__ = [
     "Categorical",
@@ -81,8 +81,8 @@ class VectorSimulator:
 
     def __init__(self, model: TabularModel, policy, rewards=None):
         self.model = model
-        self.policy = _check_memoryless_policy(model, policy)
-        self.R = _rewards(model, rewards)
+        self.policy = check_memoryless_policy(model, policy)
+        self.R = check_rewards(model, rewards)
         S, A = model.n_states, model.n_actions
         self._start = Categorical(model.start)
         self._P = Categorical(model.P)  # rows a * S + s

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from saem_repro.errors import ArgumentError, check_int, check_real
 from saem_repro.evaluation.exact import make_value_function
 from saem_repro.models.tabular import TabularModel
 from saem_repro.sampling.sampler import SaemSampler, iteration_key
@@ -79,22 +80,22 @@ _SPEC = re.compile(r"^(?:burnin:(?P<K>\d+),)?(?P<kind>constant|power):(?P<v>[0-9
 
 
 def parse_schedule(spec: str) -> StepSizes:
-    """Parse a step-size spec (see :class:`StepSizes`); raises ``ValueError`` naming it."""
+    """Parse a step-size spec (see :class:`StepSizes`); raises :class:`~saem_repro.errors.ArgumentError` naming it."""
     match = _SPEC.match(spec.strip())
     if not match:
-        raise ValueError(f"schedule {spec!r}: expected 'constant:c', 'power:p' or 'burnin:K,power:p'")
+        raise ArgumentError(f"schedule {spec!r}: expected 'constant:c', 'power:p' or 'burnin:K,power:p'")
     kind = match["kind"]
     try:
         value = float(match["v"])
     except ValueError:
-        raise ValueError(f"schedule {spec!r}: {match['v']!r} is not a number") from None
+        raise ArgumentError(f"schedule {spec!r}: {match['v']!r} is not a number") from None
     burnin = int(match["K"] or 0)
     if kind == "constant" and not 0.0 < value <= 1.0:
-        raise ValueError(f"schedule {spec!r}: constant step size must be in (0, 1]")
+        raise ArgumentError(f"schedule {spec!r}: constant step size must be in (0, 1]")
     if kind == "power" and not 0.0 < value <= 1.0:
-        raise ValueError(f"schedule {spec!r}: power exponent must be in (0, 1]")
+        raise ArgumentError(f"schedule {spec!r}: power exponent must be in (0, 1]")
     if burnin and kind != "power":
-        raise ValueError(f"schedule {spec!r}: a burn-in is followed by a power schedule")
+        raise ArgumentError(f"schedule {spec!r}: a burn-in is followed by a power schedule")
     return StepSizes(spec=spec.strip(), kind=kind, value=value, burnin=burnin)
 
 
@@ -159,10 +160,8 @@ def run_saem(
     The run is a pure function of its arguments: iteration ``k`` draws its trajectories
     from the stream ``iteration_key(seed, k)``.
     """
-    if iterations < 0:
-        raise ValueError(f"iterations: must be >= 0, got {iterations}")
-    if q0 < 0:
-        raise ValueError(f"q0: must be >= 0 (Q is a weighted count), got {q0}")
+    iterations = check_int("iterations", iterations, low=0)
+    q0 = check_real("q0", q0, low=0.0)  # Q is a weighted count
     steps = parse_schedule(schedule)
     sampler = SaemSampler(model, variant=variant, delta=delta, horizon=horizon)
     value_of = make_value_function(model)

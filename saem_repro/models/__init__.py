@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from saem_repro.errors import ArgumentError, ModelError
 from saem_repro.models.chain import chain
 from saem_repro.models.hallway import hallway
-from saem_repro.models.tabular import ModelError, TabularModel
+from saem_repro.models.tabular import TabularModel
 from saem_repro.models.tiger import tiger
 
 __all__ = ["TabularModel", "ModelError", "chain", "hallway", "tiger", "load_env", "ENV_NAMES"]
@@ -25,7 +26,9 @@ def load_env(env: str | Path) -> TabularModel:
         return tiger()
     path = Path(env)
     if path.suffix != ".pomdp":
-        raise ValueError(f"unknown env {str(env)!r}: expected one of {', '.join(ENV_NAMES)} or a .pomdp file")
+        raise ArgumentError(
+            f"unknown env {str(env)!r}: expected one of {', '.join(ENV_NAMES)} or a .pomdp file"
+        )
     from saem_repro.models.pomdp_format import read_pomdp
 
     return read_pomdp(path)

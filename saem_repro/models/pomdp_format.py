@@ -61,8 +61,9 @@ from pathlib import Path
 
 import numpy as np
 
+from saem_repro.errors import ModelError, PomdpFormatError
 from saem_repro.io import atomic_path
-from saem_repro.models.tabular import ROW_SUM_ATOL, ModelError, TabularModel
+from saem_repro.models.tabular import ROW_SUM_ATOL, TabularModel
 
 __all__ = ["PomdpFormatError", "parse_pomdp", "read_pomdp", "format_pomdp", "write_pomdp"]
 
@@ -75,19 +76,6 @@ _INT_RE = re.compile(r"\d+\Z")
 _NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_\-]*\Z")
 _KINDS = ("state", "action", "observation")
 _MAX_LISTED = 8
-
-
-class PomdpFormatError(ValueError):
-    """A ``.pomdp`` text is malformed; the message is ``"<file>:<line>: <reason>"`` (one line)."""
-
-    def __init__(self, filename: str, line: int, reason: str) -> None:
-        self.filename = str(filename)
-        self.line = int(line)
-        self.reason = " ".join(str(reason).split())
-        super().__init__(" ".join(f"{self.filename}:{self.line}: {self.reason}".splitlines()))
-
-    def __reduce__(self):  # picklable across worker processes despite the 3-argument __init__
-        return type(self), (self.filename, self.line, self.reason)
 
 
 def _tokenize(text: str) -> tuple[list[str], list[int]]:

@@ -23,14 +23,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from saem_repro.errors import ModelError
+
+__all__ = ["TabularModel", "ModelError", "ROW_SUM_ATOL", "MAX_ABS_REWARD", "check_rewards"]
+
 #: Rows of stochastic matrices must sum to one within this absolute tolerance. The
 #: canonical ``.pomdp`` files print probabilities with six decimals, so their rows are
 #: off by up to a few 1e-6; 1e-5 accepts them and still rejects any real mistake.
 ROW_SUM_ATOL = 1e-5
 
 
-class ModelError(ValueError):
-    """A model array has the wrong shape or is not a probability distribution."""
+#: Largest reward magnitude accepted. Values sum rewards over ~1/(1 - gamma) steps and the
+#: reward scaling takes differences of rewards; below 1e100 neither can overflow float64
+#: for any discount a float can tell from 1, while larger numbers are a mistake in a file.
+MAX_ABS_REWARD = 1e100
 
 
 def _as_float_array(name: str, x, ndim: int) -> np.ndarray:
@@ -41,6 +47,13 @@ def _as_float_array(name: str, x, ndim: int) -> np.ndarray:
         idx = [int(i) for i in np.argwhere(~np.isfinite(arr))[0]]
         raise ModelError(f"{name}{idx}: value is not finite")
     return arr
+
+
+def _check_magnitude(name: str, arr: np.ndarray) -> None:
+    big = np.argwhere(np.abs(arr) > MAX_ABS_REWARD)
+    if big.size:
+        idx = [int(i) for i in big[0]]
+        raise ModelError(f"{name}{idx} = {float(arr[tuple(idx)])!r}: magnitude above {MAX_ABS_REWARD:g}")
 
 
 def _check_stochastic(name: str, arr: np.ndarray, index_names: str) -> None:
@@ -101,6 +114,7 @@ class TabularModel:
         R = _as_float_array("R", self.R, 3)
         if R.shape != P.shape:
             raise ModelError(f"R: expected shape {P.shape} like P, got {R.shape}")
+        _check_magnitude("R", R)
 
         start = _as_float_array("start", self.start, 1)
         if start.shape != (n_states,):
@@ -233,3 +247,26 @@ class TabularModel:
             f"TabularModel({self.name!r}: {kind}, {self.n_states} states, "
             f"{self.n_actions} actions{obs}, discount={self.discount})"
         )
+
+
+def check_rewards(model: TabularModel, rewards) -> np.ndarray:
+    """``rewards`` checked as a replacement for ``model.R`` (``model.R`` itself if ``None``).
+
+    Parameters
+    ----------
+    model : TabularModel
+    rewards : array_like, shape (A, S, S), optional
+        ``rewards[a, s, s2]``, e.g. ``model.scaled_rewards()``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (A, S, S)
+    """
+    if rewards is None:
+        return model.R
+    arr = np.asarray(rewards, dtype=np.float64)
+    if arr.shape != model.R.shape:
+        raise ModelError(f"rewards: expected shape {model.R.shape} like model.R, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ModelError("rewards: contains non-finite values")
+    return arr

@@ -32,8 +32,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from saem_repro.evaluation.exact import check_policy
+from saem_repro.errors import check_int
 from saem_repro.models.tabular import TabularModel
+from saem_repro.policies.tabular import check_memoryless_policy
 from saem_repro.sampling.sampler import SaemSampler, StatisticResult
 
 __all__ = ["InverseCdf", "VectorizedSampler"]
@@ -156,10 +157,8 @@ class VectorizedSampler:
         Trajectories come out sorted by decreasing length (they are i.i.d., so the order
         carries no information).
         """
-        pi = check_policy(policy, self.n_inputs, self.n_actions)
-        if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m <= 0:
-            raise ValueError(f"m: expected a positive integer, got {m!r}")
-        m = int(m)
+        pi = check_memoryless_policy(self.model, policy)
+        m = check_int("m", m, low=1)
         rng = np.random.default_rng(rng)
         pol = InverseCdf(pi)
         S, A = self.model.n_states, self.n_actions

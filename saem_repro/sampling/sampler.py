@@ -20,14 +20,15 @@ transition ``(s_t, u_t, s_{t+1})``.
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numba
 import numpy as np
 
+from saem_repro.errors import check_int, check_real
 from saem_repro.models.tabular import TabularModel
+from saem_repro.policies.tabular import check_memoryless_policy
 from saem_repro.sampling import kernels
 
 VARIANTS = {
@@ -35,9 +36,6 @@ VARIANTS = {
     "finite": kernels.VARIANT_FINITE,
     "terminal": kernels.VARIANT_TERMINAL,
 }
-
-#: Policy rows must sum to one within this tolerance (they are renormalised exactly).
-POLICY_ROW_ATOL = 1e-6
 
 _UINT64_MAX = 2**64 - 1
 
@@ -72,9 +70,7 @@ def iteration_key(seed: int, iteration: int) -> int:
     Derived with :class:`numpy.random.SeedSequence` (entropy ``seed``, spawn key
     ``(iteration,)``), so keys of different iterations and seeds are independent hashes.
     """
-    for name, value in (("seed", seed), ("iteration", iteration)):
-        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
-            raise ValueError(f"{name}: expected a non-negative integer, got {value!r}")
+    seed, iteration = check_int("seed", seed, low=0), check_int("iteration", iteration, low=0)
     ss = np.random.SeedSequence(entropy=int(seed), spawn_key=(int(iteration),))
     return int(ss.generate_state(1, dtype=np.uint64)[0])
 
@@ -122,9 +118,7 @@ def _alias_table(name: str, rows) -> AliasTable:
 
 
 def _positive_int(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value <= 0:
-        raise ValueError(f"{name}: expected a positive integer, got {value!r}")
-    return int(value)
+    return check_int(name, value, low=1)
 
 
 class SaemSampler:
@@ -152,9 +146,7 @@ class SaemSampler:
             raise ValueError(f"variant: {variant!r} is not one of {', '.join(VARIANTS)}")
         gamma = float(model.discount)
         if delta is not None:
-            if isinstance(delta, bool) or not isinstance(delta, numbers.Real) or not math.isfinite(delta):
-                raise ValueError(f"delta: expected a real number, got {delta!r}")
-            delta = float(delta)
+            delta = check_real("delta", delta)
         if variant == "infinite":
             if delta is None:
                 delta = gamma
@@ -213,31 +205,13 @@ class SaemSampler:
     # ----------------------------------------------------------------------------------
     def _policy_tables(self, policy):
         """Validated alias tables of the policy rows (positive actions only)."""
-        pi = np.asarray(policy, dtype=np.float64)
-        want = (self.n_inputs, self.n_actions)
-        if pi.shape != want:
-            raise ValueError(f"policy: expected shape {want} (n_policy_inputs, n_actions), got {pi.shape}")
-        if not np.all(np.isfinite(pi)):
-            idx = tuple(int(i) for i in np.argwhere(~np.isfinite(pi))[0])
-            raise ValueError(f"policy{list(idx)}: value is not finite")
-        if np.any(pi < 0.0):
-            idx = tuple(int(i) for i in np.argwhere(pi < 0.0)[0])
-            raise ValueError(f"policy{list(idx)} = {pi[idx]!r} is negative")
-        totals = pi.sum(axis=1)
-        bad = np.flatnonzero(np.abs(totals - 1.0) > POLICY_ROW_ATOL)
-        if bad.size:
-            raise ValueError(
-                f"policy row {int(bad[0])} sums to {totals[bad[0]]:.10g}, not 1 "
-                f"(tolerance {POLICY_ROW_ATOL:g})"
-            )
+        pi = check_memoryless_policy(self.model, policy)
         table = _alias_table("policy", pi)
         return table.threshold, table.outcome, table.alternative, table.width
 
     @staticmethod
     def _key(key) -> np.uint64:
-        if isinstance(key, bool) or not isinstance(key, numbers.Integral) or not 0 <= key <= _UINT64_MAX:
-            raise ValueError(f"key: expected an integer in [0, 2**64), got {key!r}")
-        return np.uint64(key)
+        return np.uint64(check_int("key", key, low=0, high=_UINT64_MAX))
 
     # ----------------------------------------------------------------------------------
     def statistic(self, policy, m: int, key: int, *, parallel: bool | None = None) -> StatisticResult:
