@@ -1,0 +1,200 @@
+"""SAEM for stochastic finite-state controllers (footnote 2 of the paper).
+
+The trajectory of an ``N``-node controller includes its node sequence, which the agent
+samples itself, so the complete-data log-likelihood of every prefix is a sum of counts
+times log-probabilities of the three laws (eq. 36 with one count table per law,
+:mod:`saem_repro.sampling.fsc_kernels`). Each iteration ``k``
+
+1. samples ``m`` trajectories with the controller ``(pi, eta, iota)_{k-1}`` and computes
+   the three weighted count tables ``S^pi_k, S^eta_k, S^iota_k`` (eq. 38's last term);
+2. smooths each, ``Q^L_k = (1 - alpha_k) Q^L_{k-1} + alpha_k S^L_k`` (eq. 38);
+3. maximises ``F_k = sum Q^pi log pi + sum Q^eta log eta + sum Q^iota log iota``
+   (eq. 39), which separates into one Lagrangian per row: every law is its own ``Q``
+   normalised row by row (eq. 40), ``pi_k(u|n,o) ∝ Q^pi_k(n,o,u)``, and likewise
+   ``eta_k(n'|n,o') ∝ Q^eta_k(n,o',n')`` and ``iota_k(n|o) ∝ Q^iota_k(o,n)``.
+
+Initialisation and symmetry. A controller whose nodes are interchangeable (e.g. all laws
+uniform) has a node-permutation symmetric expected update; only sampling noise separates
+the nodes. ``init`` chooses how to break the symmetry:
+
+* ``"uniform"`` -- all laws uniform (the memoryless start of the paper when ``N = 1``);
+* ``"dirichlet:c"`` -- ``pi`` uniform, every row of ``eta`` and ``iota`` drawn from a
+  symmetric Dirichlet(``c``) (random node dynamics, unbiased actions);
+* ``"dirichlet-all:c"`` -- all three laws drawn from Dirichlet(``c``).
+
+Random initial laws are drawn from ``numpy.random.default_rng([seed, 0xF5C, N])``, a
+stream disjoint from the sampling keys. With ``N = 1`` and ``init="uniform"`` the run is
+the memoryless :func:`saem_repro.learners.saem.run_saem` bit for bit (same keys, same
+trajectories, same statistic, same M-step, same evaluator).
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from saem_repro.evaluation.exact import make_value_function
+from saem_repro.evaluation.fsc import FscEvaluator
+from saem_repro.learners.saem import DEFAULT_SCHEDULE, parse_schedule, policy_from_q, saem_update_q
+from saem_repro.models.tabular import TabularModel
+from saem_repro.policies.fsc import ControllerError, FiniteStateController
+from saem_repro.sampling.fsc_sampler import FscSampler
+from saem_repro.sampling.sampler import iteration_key
+
+__all__ = [
+    "INIT_KINDS",
+    "parse_init",
+    "initial_controller",
+    "normalise_rows",
+    "SaemFscResult",
+    "run_saem_fsc",
+]
+
+INIT_KINDS = ("uniform", "dirichlet", "dirichlet-all")
+_INIT = re.compile(r"^(?P<kind>uniform|dirichlet|dirichlet-all)(?::(?P<c>[0-9.eE+-]+))?$")
+
+
+def parse_init(spec: str) -> tuple[str, float]:
+    """``(kind, concentration)`` of an init spec (module docstring); ``ValueError`` names it."""
+    match = _INIT.match(str(spec).strip())
+    if not match:
+        raise ValueError(f"init {spec!r}: expected 'uniform', 'dirichlet:c' or 'dirichlet-all:c'")
+    kind = match["kind"]
+    if kind == "uniform":
+        if match["c"] is not None:
+            raise ValueError(f"init {spec!r}: 'uniform' takes no concentration")
+        return kind, 0.0
+    try:
+        c = float(match["c"]) if match["c"] is not None else 1.0
+    except ValueError:
+        raise ValueError(f"init {spec!r}: {match['c']!r} is not a number") from None
+    if not (np.isfinite(c) and c > 0):
+        raise ValueError(f"init {spec!r}: concentration must be a positive finite number")
+    return kind, c
+
+
+def initial_controller(model: TabularModel, n_nodes: int, init: str, seed: int) -> FiniteStateController:
+    """The starting controller for ``init`` (module docstring)."""
+    kind, c = parse_init(init)
+    O, A = model.n_policy_inputs, model.n_actions
+    if kind == "uniform" or n_nodes == 1 and kind == "dirichlet":
+        return FiniteStateController.uniform(n_nodes, O, A)
+    rng = np.random.default_rng([int(seed), 0xF5C, int(n_nodes)])
+    rand = FiniteStateController.dirichlet(rng, n_nodes, O, A, c)
+    if kind == "dirichlet-all":
+        return rand
+    return FiniteStateController(np.full((n_nodes, O, A), 1.0 / A), rand.node, rand.initial)
+
+
+def normalise_rows(q: np.ndarray, previous: np.ndarray) -> np.ndarray:
+    """Eq. 40 for a table of any rank: rows (last axis) of ``q`` normalised; a row with no
+    mass keeps its ``previous`` law (:func:`saem_repro.learners.saem.policy_from_q`)."""
+    shape = q.shape
+    return policy_from_q(q.reshape(-1, shape[-1]), previous.reshape(-1, shape[-1])).reshape(shape)
+
+
+@dataclass
+class SaemFscResult:
+    """Outcome of :func:`run_saem_fsc`: the table (one row per iteration, 0 = the initial
+    controller; columns as :class:`saem_repro.learners.saem.SaemResult` plus ``n_nodes``
+    and ``init``), the final controller and the three ``Q`` tables."""
+
+    table: pd.DataFrame
+    controller: FiniteStateController
+    q: tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def run_saem_fsc(
+    model: TabularModel,
+    n_nodes: int,
+    m: int,
+    iterations: int,
+    seed: int,
+    *,
+    schedule: str = DEFAULT_SCHEDULE,
+    delta: float | None = None,
+    variant: str = "infinite",
+    horizon: int | None = None,
+    q0: float = 0.0,
+    init: str = "uniform",
+    env_name: str | None = None,
+    evaluate_every: int = 1,
+    progress: Callable[[int], None] | None = None,
+) -> SaemFscResult:
+    """Run SAEM for an ``n_nodes``-node controller (module docstring).
+
+    Iteration ``k`` samples from ``iteration_key(seed, k)``, as the memoryless learner.
+    ``evaluate_every`` evaluates every that many iterations (and the last one) exactly; the
+    other rows have ``value`` NaN (exact evaluation is not part of the algorithm, and at
+    large ``N`` costs more than a small-``m`` iteration).
+    """
+    if isinstance(n_nodes, bool) or not isinstance(n_nodes, (int, np.integer)) or n_nodes <= 0:
+        raise ControllerError(f"n_nodes: expected a positive integer, got {n_nodes!r}")
+    if iterations < 0:
+        raise ValueError(f"iterations: must be >= 0, got {iterations}")
+    if q0 < 0:
+        raise ValueError(f"q0: must be >= 0 (Q is a weighted count), got {q0}")
+    if evaluate_every <= 0:
+        raise ValueError(f"evaluate_every: must be > 0, got {evaluate_every}")
+    n_nodes = int(n_nodes)
+    steps = parse_schedule(schedule)
+    sampler = FscSampler(model, variant=variant, delta=delta, horizon=horizon)
+    if n_nodes == 1:
+        memoryless = make_value_function(model)
+
+        def value_of(f):
+            return memoryless(f.action[0])
+    else:
+        value_of = FscEvaluator(model, n_nodes).value
+
+    fsc = initial_controller(model, n_nodes, init, seed)
+    q = tuple(np.full_like(t, q0) for t in (fsc.action, fsc.node, fsc.initial))
+    rows = []
+    env_steps = 0
+    learn_time = 0.0
+
+    def record(k: int, alpha: float) -> None:
+        evaluate = k % evaluate_every == 0 or k == iterations
+        rows.append((k, value_of(fsc) if evaluate else np.nan, env_steps, learn_time, alpha))
+
+    record(0, np.nan)
+    for k in range(1, iterations + 1):
+        t0 = time.perf_counter()
+        stat = sampler.fsc_statistic(fsc, m, iteration_key(seed, k))
+        alpha = steps(k)
+        q = tuple(saem_update_q(qq, s, alpha) for qq, s in zip(q, (stat.action, stat.node, stat.initial)))
+        fsc = FiniteStateController(
+            normalise_rows(q[0], fsc.action),
+            normalise_rows(q[1], fsc.node),
+            normalise_rows(q[2], fsc.initial),
+        )
+        learn_time += time.perf_counter() - t0
+        env_steps += stat.env_steps
+        record(k, alpha)
+        if progress is not None:
+            progress(k)
+
+    table = pd.DataFrame(rows, columns=["iteration", "value", "env_steps", "wall_time_s", "alpha"])
+    table = table.astype({"iteration": "int64", "env_steps": "int64"})
+    params = {
+        "env": env_name or model.name,
+        "m": int(m),
+        "seed": int(seed),
+        "schedule": steps.spec,
+        "delta": float(sampler.delta),
+        "gamma": float(model.discount),
+        "variant": variant,
+        "horizon": int(horizon) if horizon is not None else -1,
+        "q0": float(q0),
+        "iterations": int(iterations),
+        "n_nodes": n_nodes,
+        "init": str(init),
+    }
+    for i, (key, val) in enumerate(params.items()):
+        table.insert(i, key, val)
+    return SaemFscResult(table=table, controller=fsc, q=q)
