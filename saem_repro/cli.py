@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from saem_repro.errors import ArgumentError, SaemReproError, check_int
-from saem_repro.io import atomic_path, write_policy_csv
+from saem_repro.io import atomic_path, write_csv, write_policy_csv
 
 
 class _Parser(argparse.ArgumentParser):
@@ -70,6 +70,15 @@ def _build_parser() -> _Parser:
     run.add_argument("--variant", choices=("infinite", "finite", "terminal"), default="infinite")
     run.add_argument("--horizon", type=_positive_int, default=None, help="H for --variant finite")
     run.add_argument("--q0", type=float, default=0.0, help="initial constant Q_0 (>= 0)")
+    run.add_argument(
+        "--nodes",
+        type=_positive_int,
+        default=None,
+        help="learn an N-node finite-state controller (footnote 2)",
+    )
+    run.add_argument(
+        "--init", default=None, help="FSC start: uniform | dirichlet:c | dirichlet-all:c (with --nodes)"
+    )
     run.add_argument("--out", required=True, help="output table (.parquet or .csv)")
     run.add_argument("--policy-out", default=None, help="also write the final policy as a tidy .csv")
     run.add_argument(
@@ -135,8 +144,18 @@ def _cmd_run(args: argparse.Namespace) -> None:
         disable=True if args.no_progress else None,
         file=sys.stderr,
     )
+    if args.init is not None and args.nodes is None:
+        raise ArgumentError("--init needs --nodes")
+    if args.nodes is not None:
+        from saem_repro.learners.saem_fsc import parse_init
+
+        try:
+            parse_init(args.init or "uniform")
+        except ValueError as exc:
+            raise ArgumentError(f"--init: {exc}") from None
     try:
-        result = run_saem(
+        run = run_saem if args.nodes is None else _fsc_runner(args.nodes, args.init or "uniform")
+        result = run(
             model,
             args.m,
             iterations,
@@ -156,13 +175,25 @@ def _cmd_run(args: argparse.Namespace) -> None:
             result.table.to_parquet(tmp, index=False)
         else:
             result.table.to_csv(tmp, index=False)
-    if args.policy_out is not None:
+    if args.policy_out is not None and args.nodes is not None:
+        write_csv(result.controller.to_frame(), args.policy_out)
+    elif args.policy_out is not None:
         write_policy_csv(model, result.policy, args.policy_out)
     last = result.table.iloc[-1]
     print(
         f"{model.name}: m={args.m} seed={args.seed} iterations={iterations} "
         f"final value {last['value']:.6g} ({int(last['env_steps'])} env steps) -> {out}"
     )
+
+
+def _fsc_runner(n_nodes: int, init: str):
+    """``run_saem``'s signature for an ``n_nodes``-node controller (``--nodes``)."""
+    from saem_repro.learners.saem_fsc import run_saem_fsc
+
+    def run(model, m, iterations, seed, **kw):
+        return run_saem_fsc(model, n_nodes, m, iterations, seed, init=init, **kw)
+
+    return run
 
 
 def _cmd_warm_jit(args: argparse.Namespace) -> None:

@@ -149,3 +149,42 @@ def test_initialisations_and_bad_input():
         run_saem_fsc(HALLWAY, 0, 10, 1, 0)
     with pytest.raises(ControllerError, match="inputs"):
         FscSampler(HALLWAY).fsc_statistic(FiniteStateController.uniform(2, 5, 5), 10, 0)
+
+
+def test_cli_nodes_one_equals_the_memoryless_cli_run_and_bad_arguments_exit_2(tmp_path, capsys):
+    import pandas as pd
+
+    from saem_repro.cli import main
+
+    base = ["run", "--env", "hallway", "--m", "40", "--iterations", "6", "--seed", "2", "--no-progress"]
+    assert main(base + ["--out", str(tmp_path / "a.csv")]) == 0
+    assert main(base + ["--nodes", "1", "--out", str(tmp_path / "b.csv")]) == 0
+    a, b = pd.read_csv(tmp_path / "a.csv"), pd.read_csv(tmp_path / "b.csv")
+    assert a["value"].tolist() == b["value"].tolist() and a["env_steps"].tolist() == b["env_steps"].tolist()
+    out = tmp_path / "c.csv"
+    args = [
+        "--nodes",
+        "3",
+        "--init",
+        "dirichlet:0.5",
+        "--out",
+        str(out),
+        "--policy-out",
+        str(tmp_path / "p.csv"),
+    ]
+    assert main(base + args) == 0
+    c = pd.read_csv(out)
+    assert (c["n_nodes"] == 3).all() and (c["init"] == "dirichlet:0.5").all()
+    laws = pd.read_csv(tmp_path / "p.csv").groupby(["law", "node", "input"])["probability"].sum()
+    np.testing.assert_allclose(laws.to_numpy(), 1.0, atol=1e-12)
+    capsys.readouterr()
+    for bad, msg in (
+        (["--nodes", "0"], "--nodes"),
+        (["--nodes", "2", "--init", "dirichlet:-1"], "--init"),
+        (["--init", "uniform"], "--init needs --nodes"),
+    ):
+        target = tmp_path / "bad.csv"
+        assert main(base + bad + ["--out", str(target)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert msg in err and "\n" not in err
+        assert not target.exists()

@@ -134,6 +134,25 @@ class FiniteStateController:
             rng.dirichlet(np.full(n, concentration), size=n_inputs),
         )
 
+    def to_frame(self):
+        """Tidy table of all three laws: ``law, node, input, outcome, probability`` (``node``
+        is -1 for ``iota``, whose rows are indexed by the first input only)."""
+        import pandas as pd
+
+        parts = []
+        for law, arr in (("action", self.action), ("node", self.node)):
+            n, o, k = np.indices(arr.shape).reshape(3, -1)
+            parts.append(
+                pd.DataFrame({"law": law, "node": n, "input": o, "outcome": k, "probability": arr.ravel()})
+            )
+        o, k = np.indices(self.initial.shape).reshape(2, -1)
+        parts.append(
+            pd.DataFrame(
+                {"law": "initial", "node": -1, "input": o, "outcome": k, "probability": self.initial.ravel()}
+            )
+        )
+        return pd.concat(parts, ignore_index=True)
+
     def as_memoryless(self) -> np.ndarray:
         """The memoryless policy ``pi(u | o)`` of a one-node controller (``(O, A)``)."""
         if self.n_nodes != 1:
