@@ -121,7 +121,16 @@ def _cmd_run(args: argparse.Namespace) -> None:
     if delta is None:
         delta = model.discount
     gamma = model.discount
-    if not (gamma < delta < 1.0 or np.isclose(delta, gamma, rtol=0, atol=1e-12)):
+    if args.variant != "finite" and gamma >= 1.0:
+        raise ArgumentError(
+            f"--env {args.env!r}: discount {gamma!r}: variant {args.variant!r} "
+            "needs gamma < 1; use --variant finite --horizon H for an undiscounted model"
+        )
+    if args.variant != "infinite":
+        if args.delta is not None:
+            raise ArgumentError(f"--delta: variant {args.variant!r} does not use delta")
+        delta = None  # only the infinite-horizon variant has a length parameter delta
+    elif not (gamma < delta < 1.0 or np.isclose(delta, gamma, rtol=0, atol=1e-12)):
         raise ArgumentError(
             f"--delta {delta!r}: must satisfy gamma < delta < 1 (gamma = {gamma}), "
             f"or equal gamma (the constant-b limit)"

@@ -114,3 +114,24 @@ def test_load_env_builds_hallway_on_every_call():
 
     first, second = load_env("hallway"), load_env("hallway")
     assert first.n_states == second.n_states == 60
+
+
+UNDISCOUNTED = (
+    "discount: 1.0\nvalues: cost\nstates: 2\nactions: 2\nobservations: 2\n"
+    "T: 0\nidentity\nT: 1\nuniform\nO: *\nuniform\nR: 0 : * : * : * 1\nR: 1 : * : * : * 2\n"
+)
+
+
+def test_undiscounted_file_refused_by_infinite_variant_and_run_by_finite(tmp_path, capsys):
+    model = tmp_path / "undiscounted.pomdp"
+    model.write_text(UNDISCOUNTED)
+    out = tmp_path / "run.csv"
+    assert main(["run", "--env", str(model), "--m", "5", "--iterations", "2", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "discount 1.0" in err and "--variant finite --horizon H" in err
+    assert not out.exists()
+    args = ["run", "--env", str(model), "--m", "50", "--iterations", "2", "--variant", "finite"]
+    assert main([*args, "--horizon", "4", "--out", str(out), "--no-progress"]) == 0
+    table = pd.read_csv(out)
+    # Costs 1 and 2 per step over H + 1 = 5 steps: the finite-horizon value lies in [-10, -5].
+    assert table["value"].between(-10, -5).all() and (table["gamma"] == 1.0).all()

@@ -15,6 +15,7 @@ import pytest
 from conftest import random_model, random_policy
 
 from saem_repro.evaluation.exact import (
+    FiniteHorizonEvaluator,
     MemorylessEvaluator,
     PairEvaluator,
     PolicyError,
@@ -36,7 +37,7 @@ from saem_repro.evaluation.simulate import (
 )
 from saem_repro.models import chain
 from saem_repro.models.hallway import hallway as build_hallway
-from saem_repro.models.tabular import TabularModel
+from saem_repro.models.tabular import DiscountError, TabularModel
 
 Z = 5.0
 
@@ -376,3 +377,48 @@ def test_other_bad_inputs():
         expected_rewards(m, m.uniform_policy(), -1)
     with pytest.raises(ValueError, match="n_episodes"):
         simulate_rewards(m, m.uniform_policy(), 0, 5, np.random.default_rng(0))
+
+
+# -- undiscounted models and the finite-horizon evaluator -------------------------------------
+def test_finite_horizon_value_matches_path_enumeration_for_gamma_one():
+    """V_H = sum_{t<=H} E[r_t] (eq. 32) on an undiscounted POMDP and MDP, against the
+    plain-Python path enumeration; gamma plays no part."""
+    for model in (random_model(21, S=3, A=2, n_obs=2, gamma=1.0), random_model(22, S=3, A=2, gamma=1.0)):
+        pi = random_policy(model, 4)
+        ev = FiniteHorizonEvaluator(model, 3)
+        if model.is_pomdp:
+            ref = [reference_expected_reward(model, pi.tolist(), t) for t in range(4)]
+        else:  # the dense forward propagation (another implementation)
+            ref = expected_rewards(model, pi, 3)
+        np.testing.assert_allclose(ev.expected_rewards(pi), ref, rtol=1e-12, atol=1e-14)
+        assert ev.value(pi) == pytest.approx(sum(ref), rel=1e-12)
+        # Same rewards with another discount: the same V_H.
+        assert FiniteHorizonEvaluator(model.with_discount(0.5), 3).value(pi) == pytest.approx(ev.value(pi))
+
+
+def test_finite_horizon_value_vs_monte_carlo_gamma_one():
+    model = random_model(23, S=4, A=2, n_obs=3, gamma=1.0)
+    pi = random_policy(model, 5)
+    H, n = 6, 20000
+    sims = simulate_rewards(model, pi, n, H, np.random.default_rng(6))
+    totals = sims.sum(axis=1)
+    se = totals.std(ddof=1) / np.sqrt(n)
+    assert abs(totals.mean() - FiniteHorizonEvaluator(model, H).value(pi)) <= 5 * se
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda m: MemorylessEvaluator(m),
+        lambda m: PairEvaluator(m),
+        lambda m: policy_value(m, m.uniform_policy()),
+        lambda m: optimal_mdp(m),
+        lambda m: mdp_policy_value(m, np.full((m.n_states, m.n_actions), 0.5)),
+    ],
+)
+def test_discounted_evaluators_refuse_gamma_one_with_a_clear_message(call):
+    model = random_model(24, S=3, A=2, n_obs=2, gamma=1.0)
+    with pytest.raises(
+        DiscountError, match=r"^discount 1\.0: .* needs gamma < 1 .*--variant finite --horizon H"
+    ):
+        call(model)

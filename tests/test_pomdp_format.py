@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -335,11 +337,12 @@ def test_round_trip_chain_mdp(tmp_path):
     path = tmp_path / "chain.pomdp"
     write_pomdp(mdp, path)
     text = path.read_text()
-    assert "O: *\nidentity" in text
+    # Written as pomdp-solve writes an MDP: no observations, no O entries, R without ": o".
+    assert "observations:" not in text and "\nO:" not in text
+    assert "R: * : 4 : 4 10.0" in text.splitlines()
     back = read_pomdp(path)
     assert back.name == "chain"
-    assert back.is_pomdp and back.n_observations == mdp.n_states
-    np.testing.assert_array_equal(back.O, np.broadcast_to(np.eye(5), (2, 5, 5)))
+    assert not back.is_pomdp and back.O is None and back.observation_names is None
     for key in ("P", "R", "start"):
         np.testing.assert_array_equal(getattr(back, key), getattr(mdp, key))
     assert back.discount == mdp.discount
@@ -360,10 +363,7 @@ def test_round_trip_mdp_with_valid_names_keeps_names():
         action_names=("flip",),
     )
     back = parse_pomdp(format_pomdp(mdp))
-    assert back.state_names == ("left", "right") and back.observation_names == ("left", "right")
-    np.testing.assert_array_equal(back.O, np.eye(2)[None])
-    for key in ("P", "R", "start"):
-        np.testing.assert_array_equal(getattr(back, key), getattr(mdp, key))
+    assert_same_model(mdp, back)
 
 
 def random_model(rng: np.random.Generator, A: int, S: int, N: int) -> TabularModel:
@@ -460,8 +460,16 @@ ERRORS = [
     (BASE.replace("discount: 0.9\n", "") + OK_BODY, 4, "missing 'discount:'"),
     (BASE.replace("states: s0 s1\n", "") + OK_BODY, 4, "missing 'states:'"),
     (BASE.replace("actions: a0 a1\n", "") + OK_BODY, 4, "missing 'actions:'"),
-    (BASE.replace("observations: o0 o1\n", "") + OK_BODY, 4, "missing 'observations:'"),
-    ("discount: 0.9\nstates: 2\n# only a comment\n", 3, "missing 'actions:', 'observations:'"),
+    (BASE.replace("observations: o0 o1\n", "") + OK_BODY, 6, "'O:' entry in a file without 'observations:'"),
+    ("discount: 0.9\nstates: 2\n# only a comment\n", 3, "missing 'actions:'"),
+    ("discount: 0.9\nstates: 2\nactions: 1\nR: 0 : 0 : 0 : 0 1.0\n", 4, "the observation must be '*'"),
+    ("discount: 0.9\nstates: 2\nactions: 1\nR: 0\n1 2 3\n", 4, "expected 4 numbers"),
+    (BASE + OK_BODY + "O: a0 : s0 reset\n", 9, "'reset' is only allowed for a T row"),
+    (BASE + "T: a0\nreset\n", 6, "'reset' is only allowed for a T row"),
+    (BASE + "T: * : s0 reset\nstart: s1\n", 6, "'start:' after a 'reset' row (line 5)"),
+    (BASE + "start: s0 s1\n" + OK_BODY, 5, "'start:' takes one state, got a second one 's1'"),
+    ('<?xml version="1.0"?>\n<pomdpx>\n', 1, "looks like an XML (POMDPX) file"),
+    (BASE + OK_BODY + "R: a0 : s0 : s0 : o0 - x\n", 9, "expected a number (R: value), got '-'"),
     ("discount: 0.9\nstates: 2\nT: *\nidentity\nactions: 2\nobservations: 2\n", 3, "preamble incomplete"),
     (BASE + OK_BODY + "discount: 0.5\n", 9, "belongs to the preamble"),
     (BASE + OK_BODY + "T: a0 : s0 : s0 1.5\n", 9, "probability 1.5 is outside [0, 1]"),
@@ -491,8 +499,8 @@ ERRORS = [
     (BASE + "start exclude: s0 s1\n" + OK_BODY, 5, "excludes every state"),
     (BASE + "start include:\n" + OK_BODY, 5, "expects a list of states"),
     (BASE + "start include: s0 sz\n" + OK_BODY, 5, "unknown state 'sz'"),
-    (BASE.replace("0.9", "1.0"), 1, "discount 1.0 is not in (0, 1)"),
-    (BASE.replace("0.9", "0"), 1, "discount 0.0 is not in (0, 1)"),
+    (BASE.replace("0.9", "1.5"), 1, "discount 1.5 is not in [0, 1]"),
+    (BASE.replace("0.9", "-0.1"), 1, "discount -0.1 is not in [0, 1]"),
     (BASE.replace("0.9", "0.9 0.8"), 1, "expects one number, got 2"),
     ("values: money\n", 1, "expects 'reward' or 'cost'"),
     ("states: s0 s0\n", 1, "duplicate state name 's0'"),
@@ -634,3 +642,146 @@ def test_model_error_from_construction_becomes_format_error():
     with pytest.raises(PomdpFormatError, match=r"^<string>:12: R\[.*\]: value is not finite$") as info:
         parse_pomdp(text)
     assert info.value.__cause__.__class__.__name__ == "ModelError"
+
+
+# -- pomdp-solve forms added for the whole format (issue 10) ----------------------------------
+@pytest.mark.parametrize("gamma", ["1.0", "1", "0", "0.0", "1e0"])
+def test_discount_closed_interval_like_pomdp_solve(gamma):
+    m = parse_pomdp(PRE3.replace("0.9", gamma) + BODY3)
+    assert m.discount == float(gamma)
+    assert parse_pomdp(format_pomdp(m)).discount == m.discount
+
+
+def test_separate_sign_tokens_as_in_the_lexer():
+    # pomdp-solve lexes "-" and "+" as tokens of their own: "- 2" and "-\n2" are -2.
+    text = PRE3 + BODY3 + "R: go : a : * : * - 2\nR: go : b : * : *\n-\n2.5e1\nR: stay : c : * : * + 3\n"
+    m = parse_pomdp(text)
+    np.testing.assert_array_equal(m.R[0, 0], [-2.0] * 3)
+    np.testing.assert_array_equal(m.R[0, 1], [-25.0] * 3)
+    np.testing.assert_array_equal(m.R[1, 2], [3.0] * 3)
+
+
+def test_reset_row_copies_the_start_distribution():
+    text = PRE3 + "start: 0.2 0.3 0.5\nT: *\nidentity\nT: go : c reset\nO: *\nuniform\n"
+    m = parse_pomdp(text)
+    np.testing.assert_array_equal(m.P[0, 2], [0.2, 0.3, 0.5])
+    np.testing.assert_array_equal(m.P[1, 2], [0.0, 0.0, 1.0])
+    # Without a start entry, reset uses the default (uniform) start.
+    m = parse_pomdp(PRE3 + "T: *\nidentity\nT: * : a reset\nO: *\nuniform\n")
+    np.testing.assert_array_equal(m.P[:, 0], np.full((2, 3), 1 / 3))
+
+
+def test_mdp_file_without_observations_every_reward_form():
+    text = (
+        "discount: 1\nvalues: cost\nstates: l r\nactions: stay flip\nstart: r\n"
+        "T: stay\nidentity\nT: flip\n0 1\n1 0\n"
+        "R: stay\n1 2\n3 4\n"  # S x S matrix (MDP-only form)
+        "R: flip : l\n5 6\n"  # row over end states
+        "R: flip : r : l 7\n"  # one value, no observation field
+        "R: flip : r : r : * 8\n"  # one value with the '*' observation field
+    )
+    m = parse_pomdp(text)
+    assert not m.is_pomdp and m.O is None and m.discount == 1.0
+    np.testing.assert_array_equal(m.start, [0.0, 1.0])
+    np.testing.assert_array_equal(m.R, -np.array([[[1, 2], [3, 4]], [[5, 6], [7, 8]]], dtype=float))
+    assert_same_model(m, parse_pomdp(format_pomdp(m)))
+
+
+ALL_FORMS = """# every syntax form of the format in one file (comments anywhere)
+discount: 1.0   # undiscounted
+values: reward
+states: 4       # by count
+actions: go stay-put
+observations: seen none
+
+start exclude: 3
+T: * identity              # all actions, identity matrix
+T: go : 0 uniform          # row, uniform
+T: go : 1
+0.1 0.2
+0.3 0.4                    # a row spanning lines
+T: go : 2 : * 0.25         # wildcard end state
+T: go : 3 reset            # row = start distribution
+T: stay-put : 3 : 3 1.     # single entry, number with a trailing dot
+O: * uniform
+O: go : * : seen 0.8
+O: go : * : none 2e-1
+O: stay-put : 1
+1 0
+O: stay-put
+0.5 0.5 1 0 0.5 0.5 0 1    # full matrix overwrites, one line
+R: * : * : * : * -1
+R: go : 0 : 1 : seen 5     # observation-dependent reward
+R: go : 1 : 2
+3 4                        # row over observations
+R: stay-put : 2
+1 2 3 4 5 6 7 8            # matrix over (end state, observation)
+"""
+
+
+def test_every_syntax_form_in_one_file_and_exact_round_trip():
+    m = parse_pomdp(ALL_FORMS)
+    assert m.discount == 1.0
+    np.testing.assert_array_equal(m.start, [1 / 3, 1 / 3, 1 / 3, 0.0])
+    np.testing.assert_array_equal(m.P[0, :3], [[0.25] * 4, [0.1, 0.2, 0.3, 0.4], [0.25] * 4])
+    np.testing.assert_array_equal(m.P[0, 3], m.start)
+    np.testing.assert_array_equal(m.P[1], np.eye(4))
+    np.testing.assert_array_equal(m.O[0], np.tile([0.8, 0.2], (4, 1)))
+    np.testing.assert_array_equal(m.O[1], [[0.5, 0.5], [1, 0], [0.5, 0.5], [0, 1]])
+    # R[a, s, s'] = sum_o O[a, s', o] Rfull[a, s, s', o] where the reward depends on o.
+    assert m.R[0, 0, 1] == 0.8 * 5 + 0.2 * -1
+    assert m.R[0, 1, 2] == 0.8 * 3 + 0.2 * 4
+    assert m.R[1, 2, 3] == 0 * 7 + 1 * 8
+    assert m.R[0, 0, 0] == -1.0
+    assert_same_model(m, parse_pomdp(format_pomdp(m)))
+
+
+# -- real files no one here wrote -------------------------------------------------------------
+#: Folder with example .pomdp files from other projects (pomdp-solve's examples/pomdp-files,
+#: APPL/SARSOP's examples/POMDP, POMDPFiles.jl's tests, ...), searched recursively. Not
+#: shipped with the repository; see README ("Your own POMDP").
+EXTERNAL = os.environ.get("SAEM_REPRO_POMDP_FILES")
+
+#: Files that pomdp-solve's own grammar rejects, with the reason, and the error we give.
+REJECTED_BY_POMDP_SOLVE = {
+    "ejs4.POMDP": "'values:' expects 'reward' or 'cost', got 'rewards'",  # and no discount
+    "ejs5.POMDP": "'values:' expects 'reward' or 'cost', got 'rewards'",
+    "ejs6.POMDP": "'values:' expects 'reward' or 'cost', got 'rewards'",
+    "ejs7.POMDP": "'values:' expects 'reward' or 'cost', got 'rewards'",
+    "tiger.symbolic.pomdp": "expected a number (T: probability), got ':'",  # ": 1.0" after s'
+    "light_maze.POMDP": "'start:' takes one state",  # "start: a b"
+    "light.pomdp": "'start:' takes one state",
+    "example.pomdp": "looks like an XML (POMDPX) file",
+}
+
+
+def external_files() -> list[Path]:
+    if not EXTERNAL:
+        return []
+    return sorted(p for p in Path(EXTERNAL).rglob("*") if p.suffix.lower() == ".pomdp" and p.is_file())
+
+
+@pytest.mark.skipif(
+    not external_files(),
+    reason="SAEM_REPRO_POMDP_FILES is not set or holds no .pomdp files (point it at a folder of "
+    "example files, e.g. pomdp-solve's examples/pomdp-files)",
+)
+def test_external_files_read_and_round_trip_exactly():
+    """Every file is either read and written back exactly, or is one that pomdp-solve's
+    grammar rejects too and gets our one-line error naming file and line."""
+    failures = []
+    for path in external_files():
+        key = next((k for k in REJECTED_BY_POMDP_SOLVE if path.name.endswith(k)), None)
+        if path.stat().st_size > 1_000_000:  # the 1.6 MB auvnavigation2d takes ~8 s: benchmarks only
+            continue
+        try:
+            m = read_pomdp(path)
+        except PomdpFormatError as err:
+            if key is None or REJECTED_BY_POMDP_SOLVE[key] not in str(err) or "\n" in str(err):
+                failures.append(f"{path}: {err}")
+            continue
+        if key is not None:
+            failures.append(f"{path}: read, but pomdp-solve rejects it")
+            continue
+        assert_same_model(m, parse_pomdp(format_pomdp(m), str(path)))
+    assert not failures, "\n".join(failures)

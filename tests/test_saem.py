@@ -104,3 +104,20 @@ def test_q0_matters_only_when_alpha_is_below_one():
     d = run_saem(model, 10, 3, seed=1, q0=0.0, schedule="constant:0.5").table["value"].to_numpy()
     assert np.array_equal(a, b)
     assert not np.array_equal(c, d)
+
+
+def test_undiscounted_model_needs_the_finite_variant():
+    """gamma = 1: infinite and terminal SAEM refuse with the discount named; the finite
+    variant runs and reports its own objective V_H = sum_{t<=H} E[r_t] (eq. 32)."""
+    from conftest import random_model
+
+    from saem_repro.evaluation.exact import FiniteHorizonEvaluator
+    from saem_repro.models.tabular import DiscountError
+
+    model = random_model(3, S=4, A=2, n_obs=3, gamma=1.0)
+    for variant in ("infinite", "terminal"):
+        with pytest.raises(DiscountError, match=rf"^discount 1\.0: SAEM variant '{variant}' needs gamma < 1"):
+            run_saem(model, 10, 1, 0, variant=variant)
+    result = run_saem(model, 200, 3, 0, variant="finite", horizon=5, keep_policies=True)
+    exact = [FiniteHorizonEvaluator(model, 5).value(p) for p in result.policies]
+    np.testing.assert_allclose(result.table["value"], exact, rtol=1e-12)

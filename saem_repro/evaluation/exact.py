@@ -20,7 +20,7 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
-from saem_repro.models.tabular import TabularModel, check_rewards
+from saem_repro.models.tabular import TabularModel, check_rewards, require_discounted
 from saem_repro.policies.tabular import (
     PolicyError,
     check_memoryless_policy,
@@ -42,6 +42,8 @@ __all__ = [
     "policy_value",
     "make_value_function",
     "expected_rewards",
+    "FiniteHorizonEvaluator",
+    "finite_horizon_value",
 ]
 
 
@@ -76,6 +78,7 @@ def mdp_policy_value(model: TabularModel, policy, rewards=None) -> np.ndarray:
     For a POMDP model this evaluates the underlying fully observable MDP (the policy
     sees the state), which gives e.g. an upper bound for memoryless policies.
     """
+    require_discounted(model, "infinite-horizon MDP policy evaluation")
     pi = check_state_policy(model, policy)
     return _mdp_solve(model.P, expected_reward_table(model, rewards), model.discount, pi)
 
@@ -114,6 +117,7 @@ def optimal_mdp(
 
     For a POMDP model this solves the underlying fully observable MDP.
     """
+    require_discounted(model, "optimal_mdp")
     gamma = model.discount
     P = model.P
     r = expected_reward_table(model, rewards)
@@ -181,6 +185,7 @@ class MemorylessEvaluator:
     def __init__(self, model: TabularModel, rewards=None, reduction: str = "auto"):
         if reduction not in ("auto", "state", "state_action"):
             raise ValueError(f"reduction: expected 'auto', 'state' or 'state_action', got {reduction!r}")
+        require_discounted(model, "the infinite-horizon memoryless evaluator")
         self.model = model
         self.gamma = model.discount
         self._r = expected_reward_table(model, rewards)  # (S, A)
@@ -267,6 +272,7 @@ class PairEvaluator:
     def __init__(self, model: TabularModel, rewards=None):
         if not model.is_pomdp:
             raise ValueError("PairEvaluator: model has no observation model O (use mdp_policy_value)")
+        require_discounted(model, "PairEvaluator")
         self.model = model
         P, O = model.P, model.O
         S, _A, n_obs = model.n_states, model.n_actions, model.n_observations
@@ -397,3 +403,63 @@ def expected_rewards(model: TabularModel, policy, horizon: int, rewards=None) ->
         arrive = np.einsum("su,ust->ut", q, P)  # P(u_t = u, x_{t+1} = s')
         d = np.einsum("ut,uto->to", arrive, O)
     return out
+
+
+class FiniteHorizonEvaluator:
+    """Exact finite-horizon value ``V_H(pi) = sum_{t=0}^{H} E[r_t; pi]`` (eq. 32).
+
+    This is the objective of the finite-horizon SAEM variant (Section 5.1): its kernel
+    weights ``w_t = r_t`` carry no discount, so ``V_H`` does not use ``model.discount``
+    and is defined for any discount in [0, 1], including undiscounted (``gamma = 1``)
+    models. ``E[r_t; pi]`` is computed by the forward propagation of
+    :func:`expected_rewards` (``d_{t+1}(s',o') = sum_{s,u} (d_t pi)(s,u) P[u,s,s']
+    O[u,s',o']``) with ``P[u]`` as ``scipy.sparse`` CSR matrices prepared once, so one
+    evaluation costs ``O(H (A nnz(P) + A S N))``.
+
+    Parameters
+    ----------
+    model : TabularModel
+    horizon : int
+        ``H >= 0``; ``H + 1`` rewards ``r_0 .. r_H`` are summed.
+    rewards : array (A, S, S), optional
+        Replaces ``model.R`` (default: original units).
+    """
+
+    def __init__(self, model: TabularModel, horizon: int, rewards=None) -> None:
+        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 0:
+            raise ValueError(f"horizon: expected an integer >= 0, got {horizon!r}")
+        self.model = model
+        self.horizon = int(horizon)
+        self._r = expected_reward_table(model, rewards)  # (S, A)
+        self._P = [scipy.sparse.csr_matrix(model.P[a]) for a in range(model.n_actions)]
+        self._O = None if model.O is None else np.array(model.O)
+
+    def expected_rewards(self, policy) -> np.ndarray:
+        """``E[r_t; pi]`` for ``t = 0..H``, shape ``(H + 1,)``."""
+        model, r, H = self.model, self._r, self.horizon
+        out = np.empty(H + 1)
+        if self._O is None:
+            pi = check_state_policy(model, policy)
+            d = np.array(model.start)
+            for t in range(H + 1):
+                q = d[:, None] * pi  # q(s,u) = P(x_t = s, u_t = u)
+                out[t] = np.einsum("su,su->", q, r)
+                d = sum(self._P[u].T @ q[:, u] for u in range(model.n_actions))
+            return out
+        pi = check_memoryless_policy(model, policy)
+        d = model.start[:, None] * model.initial_observation  # (S, N)
+        for t in range(H + 1):
+            q = d @ pi
+            out[t] = np.einsum("su,su->", q, r)
+            # d(s',o') = sum_u (q[:, u] P[u])(s') O[u, s', o']
+            d = sum((self._P[u].T @ q[:, u])[:, None] * self._O[u] for u in range(model.n_actions))
+        return out
+
+    def value(self, policy) -> float:
+        """``V_H(pi) = sum_{t=0}^{H} E[r_t; pi]``."""
+        return float(self.expected_rewards(policy).sum())
+
+
+def finite_horizon_value(model: TabularModel, policy, horizon: int, rewards=None) -> float:
+    """``sum_{t=0}^{H} E[r_t; pi]`` (see :class:`FiniteHorizonEvaluator`)."""
+    return FiniteHorizonEvaluator(model, horizon, rewards).value(policy)

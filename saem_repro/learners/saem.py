@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from saem_repro.errors import ArgumentError, check_int, check_real
-from saem_repro.evaluation.exact import make_value_function
+from saem_repro.evaluation.exact import FiniteHorizonEvaluator, make_value_function
 from saem_repro.models.tabular import TabularModel
 from saem_repro.sampling.sampler import SaemSampler, iteration_key
 
@@ -128,7 +128,8 @@ class SaemResult:
     """Outcome of :func:`run_saem`.
 
     ``table`` has one row per iteration (0 = the initial policy): ``iteration``, ``value``
-    (exact value of ``pi_k`` in original reward units), ``env_steps`` (cumulative
+    (exact value of ``pi_k`` in original reward units: the discounted value, eq. 1, or for
+    ``variant="finite"`` the H-step sum of eq. 32), ``env_steps`` (cumulative
     transitions sampled), ``wall_time_s`` (cumulative sampling + update time, excluding
     the exact evaluation, which is not part of the algorithm) and the run parameters.
     """
@@ -164,7 +165,10 @@ def run_saem(
     q0 = check_real("q0", q0, low=0.0)  # Q is a weighted count
     steps = parse_schedule(schedule)
     sampler = SaemSampler(model, variant=variant, delta=delta, horizon=horizon)
-    value_of = make_value_function(model)
+    if sampler.variant == "finite":  # the variant's own objective, eq. 32 (any gamma in [0, 1])
+        value_of = FiniteHorizonEvaluator(model, sampler.horizon).value
+    else:
+        value_of = make_value_function(model)
 
     policy = model.uniform_policy()
     q = np.full_like(policy, q0)

@@ -1,15 +1,21 @@
 """Reader and writer for Tony Cassandra's ``.pomdp`` text format.
 
-The format (as used by ``pomdp-solve`` and the canonical benchmark files) is a sequence of
-whitespace-separated tokens; ``#`` starts a comment that runs to the end of the line and
-line breaks carry no meaning, so numbers of a row or matrix may continue on later lines.
+The format (as ``pomdp-solve``'s parser, ``src/mdp/parser.y`` and ``scanner.l``, reads
+it) is a sequence of whitespace-separated tokens; ``#`` starts a comment that runs to the
+end of the line and line breaks carry no meaning, so numbers of a row or matrix may
+continue on later lines. ``+`` and ``-`` may stand apart from their number (``- 2``).
 
 Preamble (any order, all before ``start``/``T``/``O``/``R`` entries)::
 
-    discount: 0.95                      # required, must lie in (0, 1)
+    discount: 0.95                      # required, in [0, 1] (1: undiscounted)
     values: reward | cost               # optional, default reward; cost negates rewards
     states: 60 | <name> <name> ...      # required: a count or a list of names
-    actions: ... / observations: ...    # required, same forms
+    actions: ...                        # required, same forms
+    observations: ...                   # same forms; absent: a fully observable MDP
+
+The reader accepts any discount in [0, 1]; whether a method applies is checked where it
+starts (infinite-horizon SAEM and the discounted evaluators need ``gamma < 1``, see
+:func:`saem_repro.models.tabular.require_discounted`).
 
 Starting distribution (optional; uniform over all states when absent)::
 
@@ -19,12 +25,16 @@ Starting distribution (optional; uniform over all states when absent)::
 
 Parameters, where every ``<...>`` position accepts a name, a 0-based index or ``*``::
 
-    T: <a> : <s> : <s'> <p>             T: <a> : <s>  <S numbers> | uniform
+    T: <a> : <s> : <s'> <p>             T: <a> : <s>  <S numbers> | uniform | reset
     T: <a>  <S x S numbers> | identity | uniform
     O: <a> : <s'> : <o> <p>             O: <a> : <s'> <N numbers> | uniform
     O: <a>  <S x N numbers> | uniform | identity (only when N == S)
     R: <a> : <s> : <s'> : <o> <value>   R: <a> : <s> : <s'>  <N numbers>
     R: <a> : <s>  <S x N numbers>
+
+``reset`` makes a T row the start distribution (so ``start`` must come before it). In an
+MDP file (no ``observations:``) there are no O entries and rewards are
+``R: <a> : <s> : <s'> [: *] <v>``, ``R: <a> : <s> <S numbers>`` or ``R: <a> <S x S>``.
 
 Later entries overwrite earlier ones, as in Cassandra's parser. Names must start with a
 letter and continue with letters, digits, ``_`` or ``-`` (Cassandra's lexical rule); the
@@ -44,11 +54,12 @@ sum to 1 only within rounding. With ``values: cost`` every reward is negated.
 Writer. :func:`format_pomdp` emits a file that :func:`parse_pomdp` reads back to the same
 P, O, R, start, discount and names (numbers in ``repr`` precision, i.e. exact). Only
 nonzero T/O entries are written (single entries for sparse rows, full rows otherwise,
-``*`` for rows shared by all actions, ``identity``/``uniform`` for such matrices), and
-rewards as ``R: a : s : s' : * value`` lines for nonzero values, with ``*`` wherever a
-reward is constant along an axis. A fully observable MDP (``model.O is None``) is written
-as a POMDP whose observations are the states with ``O = identity``; reading it back gives
-that POMDP. Names that are not valid ``.pomdp`` identifiers (e.g. the chain's ``"1"`` to
+``*`` for rows shared by all actions, ``uniform`` for such matrices and ``identity`` for
+T matrices -- pomdp-solve has no ``identity`` for O), and rewards as
+``R: a : s : s' : * value`` lines for nonzero values, with ``*`` wherever a reward is
+constant along an axis. A fully observable MDP (``model.O is None``) is written as an MDP
+file (no ``observations:``, rewards ``R: a : s : s' value``) and read back as that MDP.
+Names that are not valid ``.pomdp`` identifiers (e.g. the chain's ``"1"`` to
 ``"5"``) cannot be declared, so the count is written instead, the original names go into a
 comment, and the reader returns index names ``"0"``, ``"1"``, ...
 """
@@ -72,6 +83,7 @@ _BODY = ("start", "T", "O", "R")
 _KEYWORDS = frozenset(_PREAMBLE + _BODY)
 _RESERVED = _KEYWORDS | {"uniform", "identity", "reset", "include", "exclude", "reward", "cost"}
 _NUM_RE = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
+_UNSIGNED_RE = re.compile(r"(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
 _INT_RE = re.compile(r"\d+\Z")
 _NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_\-]*\Z")
 _KINDS = ("state", "action", "observation")
@@ -88,6 +100,23 @@ def _tokenize(text: str) -> tuple[list[str], list[int]]:
         words = raw.split("#", 1)[0].replace(":", " : ").split()
         toks.extend(words)
         lines.extend([lineno] * len(words))
+    # pomdp-solve's lexer makes "+" and "-" tokens of their own and its grammar puts an
+    # optional sign before a number, so "- 0.5" (even across a line break) is -0.5.
+    if "-" in toks or "+" in toks:
+        merged_t: list[str] = []
+        merged_l: list[int] = []
+        i = 0
+        while i < len(toks):
+            tok = toks[i]
+            if tok in ("-", "+") and i + 1 < len(toks) and _UNSIGNED_RE.match(toks[i + 1]):
+                merged_t.append(tok + toks[i + 1])
+                merged_l.append(lines[i])
+                i += 2
+                continue
+            merged_t.append(tok)
+            merged_l.append(lines[i])
+            i += 1
+        toks, lines = merged_t, merged_l
     return toks, lines
 
 
@@ -111,6 +140,8 @@ class _Parser:
         self.lookup: dict[str, dict[str, int]] = {}
         self.body = False
         self.start: np.ndarray | None = None
+        self.start_line = -1  # token position just after a one-state 'start:' entry
+        self.reset_line = 0  # line of the first 'reset' row (it copies the start distribution)
 
     # -- token helpers -------------------------------------------------------------------
     def error(self, line: int, reason: str) -> PomdpFormatError:
@@ -185,6 +216,12 @@ class _Parser:
 
     # -- driver --------------------------------------------------------------------------
     def parse(self) -> dict:
+        if self.toks and self.toks[0].startswith("<"):
+            raise self.error(
+                self.lines[0],
+                f"starts with {self.toks[0]!r}: this looks like an XML (POMDPX) file, "
+                "not Cassandra's .pomdp text format",
+            )
         while self.pos < len(self.toks):
             tok = self.toks[self.pos]
             line = self.lines[self.pos]
@@ -210,6 +247,12 @@ class _Parser:
                     f"unexpected number {tok!r}: expected a keyword "
                     "(too many numbers in the previous entry?)",
                 )
+            elif self.start_line == self.pos and tok in self.lookup.get("state", {}):
+                raise self.error(
+                    line,
+                    f"'start:' takes one state, got a second one {tok!r} "
+                    "(use 'start include: <state> <state> ...' for a uniform start over several)",
+                )
             else:
                 raise self.error(
                     line,
@@ -225,8 +268,8 @@ class _Parser:
         values, _ = self.numbers("the discount factor")
         if len(values) != 1:
             raise self.error(line, f"'discount:' expects one number, got {len(values)}")
-        if not 0.0 < values[0] < 1.0:
-            raise self.error(line, f"discount {values[0]!r} is not in (0, 1)")
+        if not 0.0 <= values[0] <= 1.0:
+            raise self.error(line, f"discount {values[0]!r} is not in [0, 1]")
         self.discount = values[0]
 
     def _p_values(self, line: int) -> None:
@@ -284,12 +327,17 @@ class _Parser:
         self._declare("observation", line)
 
     def _begin_body(self, line: int, where: str) -> None:
-        missing = [k for k in ("discount", "states", "actions", "observations") if k not in self.seen]
+        missing = [k for k in ("discount", "states", "actions") if k not in self.seen]
         if missing:
             raise self.error(
                 line, f"preamble incomplete at {where}: missing {', '.join(repr(k + ':') for k in missing)}"
             )
         self.body = True
+        # As in pomdp-solve, a file without 'observations:' is a fully observable MDP.
+        self.mdp = "observations" not in self.seen
+        if self.mdp:
+            self.sizes["observation"], self.names["observation"] = 1, None
+            self.lookup["observation"] = {}
         A, S, N = self.sizes["action"], self.sizes["state"], self.sizes["observation"]
         self.P = np.zeros((A, S, S))
         self.O = np.zeros((A, S, N))
@@ -300,6 +348,12 @@ class _Parser:
 
     # -- start ---------------------------------------------------------------------------
     def _start(self, line: int) -> None:
+        if self.reset_line:
+            raise self.error(
+                line,
+                f"'start:' after a 'reset' row (line {self.reset_line}), which copied the "
+                "start distribution; give 'start:' first",
+            )
         S = self.sizes["state"]
         tok = self.peek()
         if tok in ("include", "exclude"):
@@ -327,6 +381,7 @@ class _Parser:
             s = self.spec("state", wildcard=False)
             self.start = np.zeros(S)
             self.start[s] = 1.0
+            self.start_line = self.pos
             return
         if (
             S > 1
@@ -355,13 +410,30 @@ class _Parser:
 
     # -- T and O -------------------------------------------------------------------------
     def _matrix(
-        self, line: int, rows: int, cols: int, what: str, allow_identity: bool, probabilities: bool
+        self,
+        line: int,
+        rows: int,
+        cols: int,
+        what: str,
+        allow_identity: bool,
+        probabilities: bool,
+        allow_reset: bool = False,
     ) -> np.ndarray:
-        """A row (``rows == 1``) or matrix of numbers, or ``uniform`` / ``identity``."""
+        """A row (``rows == 1``) or matrix of numbers, or ``uniform`` / ``identity`` /
+        ``reset`` (a T row equal to the start distribution, as in pomdp-solve)."""
         tok = self.peek()
         if tok == "uniform":
             self.pos += 1
             return np.full((rows, cols), 1.0 / cols)
+        if tok == "reset":
+            if not allow_reset:
+                raise self.error(
+                    self.line(), f"'reset' is only allowed for a T row (T: <a> : <s> reset), not in {what}"
+                )
+            self.pos += 1
+            self.reset_line = self.reset_line or line
+            S = self.sizes["state"]
+            return np.array(self.start if self.start is not None else np.full(S, 1.0 / S))[None, :]
         if tok == "identity":
             if not allow_identity:
                 raise self.error(self.line(), f"'identity' is not allowed here ({what} is {rows} x {cols})")
@@ -386,7 +458,9 @@ class _Parser:
         self.pos += 1
         s = self.spec("state")
         if self.peek() != ":":
-            arr[a, s] = self._matrix(line, 1, K, f"{tag}: row", allow_identity=False, probabilities=True)[0]
+            arr[a, s] = self._matrix(
+                line, 1, K, f"{tag}: row", allow_identity=False, probabilities=True, allow_reset=tag == "T"
+            )[0]
             row_line[a, s] = line
             return
         self.pos += 1
@@ -403,6 +477,11 @@ class _Parser:
         self._stochastic(line, "T", self.P, self.P_line, "state")
 
     def _O(self, line: int) -> None:
+        if self.mdp:
+            raise self.error(
+                line,
+                "'O:' entry in a file without 'observations:' (a fully observable MDP); declare observations",
+            )
         self.expect_colon("'O'")
         self._stochastic(line, "O", self.O, self.O_line, "observation")
 
@@ -417,6 +496,9 @@ class _Parser:
         S, N = self.sizes["state"], self.sizes["observation"]
         self.expect_colon("'R'")
         a = self.spec("action")
+        if self.mdp:
+            self._R_mdp(line, a)
+            return
         self.expect_colon("the action of an R entry")
         s = self.spec("state")
         if self.peek() != ":":
@@ -446,6 +528,36 @@ class _Parser:
         else:
             self._full_rewards()[a, s, s2, o] = values[0]
 
+    def _R_mdp(self, line: int, a) -> None:
+        """MDP rewards, pomdp-solve's forms: ``R: a <S x S>``, ``R: a : s <S>``,
+        ``R: a : s : s' v`` and ``R: a : s : s' : * v``."""
+        S = self.sizes["state"]
+        what = "R: matrix over (state, end state) of an MDP"
+        if self.peek() != ":":
+            self.R3[a] = self._matrix(line, S, S, what, allow_identity=False, probabilities=False)
+            return
+        self.pos += 1
+        s = self.spec("state")
+        if self.peek() != ":":
+            self.R3[a, s] = self._matrix(
+                line, 1, S, "R: row over end states of an MDP", allow_identity=False, probabilities=False
+            )[0]
+            return
+        self.pos += 1
+        s2 = self.spec("state")
+        if self.peek() == ":":
+            self.pos += 1
+            if self.peek() != "*":
+                raise self.error(
+                    self.line(),
+                    f"R: an MDP has no observations, so the observation must be '*', got {_describe(self.peek())}",
+                )
+            self.pos += 1
+        values, _ = self.numbers("R: value")
+        if len(values) != 1:
+            raise self.error(line, f"R: single entry expects one value, got {len(values)} numbers")
+        self.R3[a, s, s2] = values[0]
+
     # -- result --------------------------------------------------------------------------
     def _check_rows(self, tag: str, arr: np.ndarray, row_line: np.ndarray, kind: str) -> None:
         sums = arr.sum(axis=-1)
@@ -468,7 +580,8 @@ class _Parser:
 
     def _finish(self) -> dict:
         self._check_rows("T", self.P, self.P_line, "state")
-        self._check_rows("O", self.O, self.O_line, "end state")
+        if not self.mdp:
+            self._check_rows("O", self.O, self.O_line, "end state")
         if self.R4 is None:
             R = self.R3
         else:
@@ -481,12 +594,12 @@ class _Parser:
         return dict(
             P=self.P,
             R=R,
-            O=self.O,
+            O=None if self.mdp else self.O,
             discount=self.discount,
             start=self.start if self.start is not None else np.full(S, 1.0 / S),
             state_names=self.names["state"],
             action_names=self.names["action"],
-            observation_names=self.names["observation"],
+            observation_names=None if self.mdp else self.names["observation"],
         )
 
 
@@ -561,7 +674,8 @@ def _stochastic_lines(
     A, S, K = M.shape
     special: list[str | None] = []
     for a in range(A):
-        if K == S and np.array_equal(M[a], np.eye(S)):
+        # pomdp-solve's grammar has 'identity' for T matrices only (O takes uniform or numbers).
+        if tag == "T" and np.array_equal(M[a], np.eye(S)):
             special.append("identity")
         elif np.all(M[a] == 1.0 / K):
             special.append("uniform")
@@ -596,9 +710,14 @@ _REWARD_PATTERNS = (
 )
 
 
-def _reward_lines(R: np.ndarray, refs: tuple[list[str], list[str], list[str]]) -> list[str]:
+def _reward_lines(
+    R: np.ndarray, refs: tuple[list[str], list[str], list[str]], mdp: bool = False
+) -> list[str]:
     """Non-overlapping ``R: a : s : s' : * v`` lines covering every nonzero reward; an
-    axis becomes ``*`` when the reward is constant along it (greedy, general first)."""
+    axis becomes ``*`` when the reward is constant along it (greedy, general first).
+    For an MDP the observation field is left out (``R: a : s : s' v``), the form
+    pomdp-solve reads for MDPs."""
+    obs = "" if mdp else " : *"
     covered = np.zeros(R.shape, dtype=bool)
     out: list[str] = []
     for wild in _REWARD_PATTERNS:
@@ -608,7 +727,7 @@ def _reward_lines(R: np.ndarray, refs: tuple[list[str], list[str], list[str]]) -
         cov = covered.any(axis=axes, keepdims=True) if axes else covered
         for idx in np.argwhere((hi == lo) & ~cov & (hi != 0)):
             fields = ["*" if wild[i] else refs[i][idx[i]] for i in range(3)]
-            out.append(f"R: {fields[0]} : {fields[1]} : {fields[2]} : * {_num(hi[tuple(idx)])}")
+            out.append(f"R: {fields[0]} : {fields[1]} : {fields[2]}{obs} {_num(hi[tuple(idx)])}")
             covered[tuple(slice(None) if wild[i] else idx[i] for i in range(3))] = True
     return out
 
@@ -632,42 +751,50 @@ def format_pomdp(model: TabularModel) -> str:
     """The ``.pomdp`` text of ``model`` (see the module docstring for the layout)."""
     A, S = model.n_actions, model.n_states
     mdp = model.O is None
-    O = np.broadcast_to(np.eye(S), (A, S, S)) if mdp else model.O
-    obs_names = model.state_names if mdp else model.observation_names
+    kinds = [("states", model.state_names), ("actions", model.action_names)]
+    if mdp:
+        what = "a fully observable MDP (no observations)"
+    else:
+        what = f"{model.n_observations} observations"
+        kinds.append(("observations", model.observation_names))
     header = [
-        f"# {model.name}: {S} states, {A} actions, {O.shape[2]} observations",
+        f"# {model.name}: {S} states, {A} actions, {what}",
         "# written by saem_repro.models.pomdp_format (saem-repro)",
     ]
-    if mdp:
-        header.append("# fully observable MDP: the observation is the state (O = identity)")
     decls = {}
-    for kind, names in (
-        ("states", model.state_names),
-        ("actions", model.action_names),
-        ("observations", obs_names),
-    ):
+    for kind, names in kinds:
         decls[kind] = _declaration(names)
         if decls[kind][2]:
             header.append(f"# {kind} (names are not .pomdp identifiers, indices used): {' '.join(names)}")
-    s_ref, a_ref, o_ref = decls["states"][1], decls["actions"][1], decls["observations"][1]
+    s_ref, a_ref = decls["states"][1], decls["actions"][1]
     lines = header + [
         "",
         f"discount: {_num(model.discount)}",
         "values: reward",
         f"states: {decls['states'][0]}",
         f"actions: {decls['actions'][0]}",
-        f"observations: {decls['observations'][0]}",
+    ]
+    if not mdp:
+        lines.append(f"observations: {decls['observations'][0]}")
+    lines += [
         "",
         _start_line(model.start, s_ref),
         "",
         "# T: action : state : next-state probability",
         *_stochastic_lines("T", model.P, a_ref, s_ref, s_ref),
+    ]
+    if not mdp:
+        lines += [
+            "",
+            "# O: action : next-state : observation probability",
+            *_stochastic_lines("O", model.O, a_ref, s_ref, decls["observations"][1]),
+        ]
+    lines += [
         "",
-        "# O: action : next-state : observation probability",
-        *_stochastic_lines("O", O, a_ref, s_ref, o_ref),
-        "",
-        "# R: action : state : next-state : observation reward (zero unless listed)",
-        *_reward_lines(model.R, (a_ref, s_ref, s_ref)),
+        "# R: action : state : next-state"
+        + ("" if mdp else " : observation")
+        + " reward (zero unless listed)",
+        *_reward_lines(model.R, (a_ref, s_ref, s_ref), mdp=mdp),
     ]
     return "\n".join(lines) + "\n"
 

@@ -39,6 +39,23 @@ ROW_SUM_ATOL = 1e-5
 MAX_ABS_REWARD = 1e100
 
 
+class DiscountError(ModelError):
+    """A method that needs ``gamma < 1`` was given an undiscounted model."""
+
+
+def require_discounted(model: TabularModel, method: str) -> None:
+    """Raise :class:`DiscountError` unless ``model.discount < 1``.
+
+    Reading a model accepts ``gamma`` in [0, 1] (as pomdp-solve does); whether a method
+    applies is checked where the method starts, with this one-line message.
+    """
+    if model.discount >= 1.0:
+        raise DiscountError(
+            f"discount {model.discount!r}: {method} needs gamma < 1 (the model is undiscounted); "
+            "use the finite-horizon variant instead (saem-repro run --variant finite --horizon H)"
+        )
+
+
 def _as_float_array(name: str, x, ndim: int) -> np.ndarray:
     arr = np.array(x, dtype=np.float64, copy=True)
     if arr.ndim != ndim:
@@ -122,8 +139,10 @@ class TabularModel:
         _check_stochastic("start", start, "")
 
         discount = float(self.discount)
-        if not 0.0 < discount < 1.0:
-            raise ModelError(f"discount: {discount!r} is not in (0, 1)")
+        # [0, 1] as in pomdp-solve: gamma = 1 is a valid (undiscounted) model; methods that
+        # need gamma < 1 (infinite-horizon SAEM, the discounted evaluators) check it.
+        if not 0.0 <= discount <= 1.0:
+            raise ModelError(f"discount: {discount!r} is not in [0, 1]")
 
         O = None
         n_obs = 0
@@ -218,7 +237,14 @@ class TabularModel:
         return np.clip((self.R - offset) / scale, 0.0, 1.0)
 
     def unscale_value(self, value01: float | np.ndarray) -> float | np.ndarray:
-        """Convert a value computed with scaled rewards back to original reward units."""
+        """Convert a value computed with scaled rewards back to original reward units.
+
+        Needs ``discount < 1`` (the offset term is ``offset / (1 - gamma)``).
+        """
+        if self.discount >= 1.0:
+            raise ModelError(
+                f"discount {self.discount!r}: the discounted value needs gamma < 1 (undiscounted model)"
+            )
         offset, scale = self.reward_scaling()
         return scale * value01 + offset / (1.0 - self.discount)
 

@@ -27,7 +27,7 @@ import numba
 import numpy as np
 
 from saem_repro.errors import check_int, check_real
-from saem_repro.models.tabular import TabularModel
+from saem_repro.models.tabular import TabularModel, require_discounted
 from saem_repro.policies.tabular import check_memoryless_policy
 from saem_repro.sampling import kernels
 
@@ -145,6 +145,8 @@ class SaemSampler:
         if variant not in VARIANTS:
             raise ValueError(f"variant: {variant!r} is not one of {', '.join(VARIANTS)}")
         gamma = float(model.discount)
+        if variant != "finite":
+            require_discounted(model, f"SAEM variant {variant!r}")
         if delta is not None:
             delta = check_real("delta", delta)
         if variant == "infinite":
