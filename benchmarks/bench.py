@@ -50,14 +50,16 @@ import pandas as pd
 
 from saem_repro.evaluation.exact import make_value_function
 from saem_repro.models import chain, hallway
+from saem_repro.models.registry import EXPERIMENTS
 from saem_repro.oracles.reference import ReferenceSampler, reference_sample_trajectories, reference_statistic
 from saem_repro.oracles.vectorized import VectorizedSampler
 from saem_repro.sampling import kernels
 from saem_repro.sampling import sampler as sampler_module
 from saem_repro.sampling.sampler import SaemSampler, iteration_key
 
-#: Environments and the length parameter of the paper's experiments (Section 6).
-ENV_DELTAS = {"chain": None, "hallway": 0.99}  # None: delta = gamma (b(t) == 1)
+#: Environments and the length parameter of the paper's experiments (Section 6), from the
+#: experiment registry (the chain's delta = gamma, b(t) == 1).
+ENV_DELTAS = {env: EXPERIMENTS[env].resolved_delta() for env in ("chain", "hallway")}
 
 #: Targets (string form ``<op><value>``, checked by :func:`_meets`).
 TARGET_SPEEDUP_REFERENCE = ">=100"  # kernel vs plain-Python reference, Hallway

@@ -1,22 +1,63 @@
 """Command line: ``saem-repro`` / ``python -m saem_repro``.
 
-Sub-commands:
+Sub-commands: ``run`` (one learning run written as a tidy table), ``evaluate`` (the exact
+value of a stored policy), ``hallway-model`` (the generated Hallway POMDP as a ``.pomdp``
+file) and ``warm-jit`` (compile every Numba kernel into the on-disk cache).
 
-* ``run`` -- one SAEM run, written as a tidy table (parquet or csv by suffix).
-* ``hallway-model`` -- write the generated Hallway POMDP as a ``.pomdp`` file.
-* ``warm-jit`` -- compile (or load from the on-disk cache) every Numba kernel; report times.
-
-Bad arguments give one line on stderr, exit code 2 and no output file.
+Every bad input -- an argument, a file, a number out of range, a run too large to finish --
+is reported in :func:`main` as one line ``saem-repro <command>: error: <message>`` on
+stderr with exit status 2, before any output file is written.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
+import tempfile
 from pathlib import Path
 
-from saem_repro.errors import ArgumentError, SaemReproError, check_int
+from saem_repro import __version__
+from saem_repro.errors import ArgumentError, SaemReproError, _short, check_int, check_real
 from saem_repro.io import atomic_path, write_csv, write_policy_csv
+
+DESCRIPTION = """\
+Policy search as mixture learning (Vlassis & Toussaint, ICML 2009): SAEM and other
+learners on the chain MDP, the Hallway and Tiger POMDPs or any Cassandra .pomdp file.
+`run` writes one learning curve (the exact value of every iterate, environment steps,
+wall time) as a .parquet or .csv table; `evaluate` prints the exact value of a stored
+policy. Bad input gives one line on stderr and exit status 2.
+
+example:
+  saem-repro run --env chain --m 50 --seed 0 --out run.parquet --policy-out policy.csv
+  saem-repro evaluate --env chain --policy policy.csv
+"""
+
+#: Hard bounds on the run size (beyond them a run cannot finish on any machine we know).
+MAX_M = 10**9
+MAX_ITERATIONS = 10**7
+MAX_HORIZON = 10**7
+MAX_NODES = 10**4
+#: Default refusal threshold on the estimated number of sampled environment steps of a
+#: run: about half an hour at the kernel's measured ~50 M steps/s (benchmarks/README.md).
+DEFAULT_MAX_STEPS = 10**11
+#: Sampling throughput used only to word the size estimate (steps/s, one thread).
+NOMINAL_STEPS_PER_S = 5e7
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps the description's line breaks; appends each option's default (options without
+    a fixed default state theirs in the help text; required ones have none)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        default = action.default
+        unset = default is None or default is False or default == [] or default == argparse.SUPPRESS
+        fixed = not unset and not action.required
+        if fixed and "%(default)" not in text and action.option_strings:
+            text += " (default: %(default)s)"
+        return text
 
 
 class _Parser(argparse.ArgumentParser):
@@ -26,8 +67,8 @@ class _Parser(argparse.ArgumentParser):
         raise exc
 
 
-def _int_type(low: int):
-    """An argparse ``type`` that parses an integer and checks it with :func:`check_int`."""
+def _int_type(name: str, low: int, high: int | None = None):
+    """An argparse ``type``: an integer checked with :func:`check_int` (message names ``name``)."""
 
     def parse(text: str) -> int:
         try:
@@ -35,126 +76,318 @@ def _int_type(low: int):
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
         try:
-            return check_int("value", value, low=low)
+            return check_int(name, value, low=low, high=high)
         except ArgumentError as exc:
-            raise argparse.ArgumentTypeError(str(exc).removeprefix("value: ")) from None
+            raise argparse.ArgumentTypeError(str(exc).removeprefix(f"{name}: ")) from None
 
+    parse.__name__ = "integer"
     return parse
 
 
-_positive_int = _int_type(1)
-_nonnegative_int = _int_type(0)
+def _real_type(name: str, **bounds):
+    """An argparse ``type``: a finite real checked with :func:`check_real`."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        try:
+            return check_real(name, value, **bounds)
+        except ArgumentError as exc:
+            raise argparse.ArgumentTypeError(str(exc).removeprefix(f"{name}: ")) from None
+
+    parse.__name__ = "number"
+    return parse
 
 
 def _build_parser() -> _Parser:
-    parser = _Parser(prog="saem-repro", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    from saem_repro.learners.base import DEFAULT_LEARNER, available_learners
+    from saem_repro.learners.saem import DEFAULT_SCHEDULE
+    from saem_repro.models.registry import EXPERIMENTS, FILE_ITERATIONS
 
-    run = sub.add_parser("run", help="one SAEM run -> tidy table of exact values per iteration")
-    run.add_argument("--env", required=True, help="'chain', 'hallway' or a path to a .pomdp file")
-    run.add_argument("--m", type=_positive_int, required=True, help="trajectories per iteration")
-    run.add_argument("--seed", type=_nonnegative_int, default=0)
+    parser = _Parser(prog="saem-repro", description=DESCRIPTION, formatter_class=_Formatter)
+    parser.add_argument("--version", action="version", version=f"saem-repro {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+    builtins = "; ".join(f"{e.name}: {e.description}" for e in EXPERIMENTS.values())
+    iters = ", ".join(f"{e.iterations} for {e.name}" for e in EXPERIMENTS.values())
+
+    run = sub.add_parser(
+        "run",
+        help="one learning run -> tidy table of exact values per iteration",
+        description="One learning run from the uniform policy; writes one row per iteration.",
+        formatter_class=_Formatter,
+    )
+    run.add_argument("--env", required=True, help=f"a built-in env ({builtins}) or a path to a .pomdp file")
+    run.add_argument("--algo", default=DEFAULT_LEARNER, help=f"learner: {', '.join(available_learners())}")
+    run.add_argument(
+        "--m", type=_int_type("--m", 1), required=True, help=f"trajectories per iteration (1 to {MAX_M:.0e})"
+    )
+    run.add_argument("--seed", type=_int_type("--seed", 0, 2**63 - 1), default=0, help="random seed (>= 0)")
     run.add_argument(
         "--iterations",
-        type=_nonnegative_int,
+        type=_int_type("--iterations", 0, MAX_ITERATIONS),
         default=None,
-        help="SAEM iterations (default: 1000 for chain, 200 otherwise)",
+        help=f"iterations after the initial policy (default: {iters}; {FILE_ITERATIONS} for a file)",
     )
     run.add_argument(
         "--delta",
-        type=float,
+        type=_real_type("--delta", low=0.0, high=1.0, high_open=True),
         default=None,
-        help="length prior parameter, gamma <= delta < 1 (default: gamma for chain, 0.99 otherwise)",
+        help="length-prior parameter of --variant infinite, gamma <= delta < 1 (default: gamma for "
+        "chain, 0.99 for hallway and tiger; for a file 0.99 if gamma <= 0.99, else (1 + gamma)/2, valid for "
+        "every gamma < 1)",
     )
-    run.add_argument("--schedule", default=None, help="step sizes: constant:c | power:p | burnin:K,power:p")
-    run.add_argument("--variant", choices=("infinite", "finite", "terminal"), default="infinite")
-    run.add_argument("--horizon", type=_positive_int, default=None, help="H for --variant finite")
-    run.add_argument("--q0", type=float, default=0.0, help="initial constant Q_0 (>= 0)")
+    run.add_argument(
+        "--schedule", default=DEFAULT_SCHEDULE, help="step sizes: constant:c | power:p | burnin:K,power:p"
+    )
+    run.add_argument(
+        "--variant",
+        choices=("infinite", "finite", "terminal"),
+        default="infinite",
+        help="mixture model: infinite (eqs. 17-31), finite horizon (Section 5.1), terminal reward (eq. 16)",
+    )
+    run.add_argument(
+        "--horizon",
+        type=_int_type("--horizon", 1, MAX_HORIZON),
+        default=None,
+        help=f"H (1 to {MAX_HORIZON:.0e}) for --variant finite, required there (default: none)",
+    )
+    run.add_argument(
+        "--q0", type=_real_type("--q0", low=0.0), default=0.0, help="initial constant table Q_0 (>= 0)"
+    )
     run.add_argument(
         "--nodes",
-        type=_positive_int,
+        type=_int_type("--nodes", 1, MAX_NODES),
         default=None,
-        help="learn an N-node finite-state controller (footnote 2)",
+        help="learn an N-node finite-state controller (footnote 2; selects --algo saem-fsc) "
+        "(default: memoryless)",
     )
     run.add_argument(
-        "--init", default=None, help="FSC start: uniform | dirichlet:c | dirichlet-all:c (with --nodes)"
+        "--init",
+        default=None,
+        help="FSC start: uniform | dirichlet:c | dirichlet-all:c, with --nodes (default: uniform)",
+    )
+    run.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a learner-specific option (repeatable), e.g. --param eps=0.1 for a baseline (default: none)",
+    )
+    run.add_argument(
+        "--max-steps",
+        type=_int_type("--max-steps", 1),
+        default=DEFAULT_MAX_STEPS,
+        help="refuse runs whose estimated number of sampled environment steps is larger",
     )
     run.add_argument("--out", required=True, help="output table (.parquet or .csv)")
-    run.add_argument("--policy-out", default=None, help="also write the final policy as a tidy .csv")
     run.add_argument(
-        "--label", default=None, help="env name recorded in the table (default: the model's name)"
+        "--policy-out", default=None, help="also write the final policy as a tidy .csv (default: not written)"
     )
-    run.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+    run.add_argument(
+        "--label",
+        default=None,
+        help="env name recorded in the table (default: the built-in name or the model's name)",
+    )
+    run.add_argument(
+        "--no-progress", action="store_true", help="never show a progress bar (default: shown on a terminal)"
+    )
 
-    hw = sub.add_parser("hallway-model", help="write the generated Hallway POMDP as a .pomdp file")
-    hw.add_argument("--out", required=True)
+    ev = sub.add_parser(
+        "evaluate",
+        help="print the exact value of a stored policy",
+        description="The exact value of a policy stored by `run --policy-out`, in the model's reward units.",
+        formatter_class=_Formatter,
+    )
+    ev.add_argument(
+        "--env", required=True, help=f"a built-in env ({', '.join(EXPERIMENTS)}) or a .pomdp file"
+    )
+    ev.add_argument("--policy", required=True, help="tidy policy table (.csv: input, action, probability)")
 
-    jit = sub.add_parser("warm-jit", help="compile every Numba kernel into the on-disk cache; report times")
-    jit.add_argument("--out", default=None, help="also write the report as a .tsv")
+    hw = sub.add_parser(
+        "hallway-model",
+        help="write the generated Hallway POMDP as a .pomdp file",
+        description="Write the Hallway POMDP generated from its map as a Cassandra .pomdp file.",
+        formatter_class=_Formatter,
+    )
+    hw.add_argument("--out", required=True, help="output .pomdp file")
+
+    jit = sub.add_parser(
+        "warm-jit",
+        help="compile every Numba kernel into the on-disk cache; report times",
+        description="Compile (or load from the on-disk cache) every Numba kernel; print a report.",
+        formatter_class=_Formatter,
+    )
+    jit.add_argument("--out", default=None, help="also write the report as a .tsv (default: stdout only)")
     return parser
 
 
-#: Defaults per built-in environment: the paper's Section 6 settings.
-ENV_DEFAULTS = {"chain": {"delta": None, "iterations": 1000}, "hallway": {"delta": 0.99, "iterations": 200}}
-FILE_DEFAULTS = {"delta": 0.99, "iterations": 200}
+# --------------------------------------------------------------------------------------
+# Checks made before any work
+# --------------------------------------------------------------------------------------
+def check_output_path(option: str, path: str, suffixes: tuple[str, ...]) -> Path:
+    """``path`` if it has one of ``suffixes`` and could be written (atomically) now.
+
+    The nearest existing ancestor must be a writable directory (missing folders are
+    created by :func:`saem_repro.io.atomic_path`); ``path`` itself must not be a directory.
+    """
+    out = Path(path)
+    if out.suffix not in suffixes:
+        raise ArgumentError(f"{option} {path!r}: expected a {' or '.join(suffixes)} file")
+    if out.is_dir():
+        raise ArgumentError(f"{option} {path!r}: is a directory")
+    parent = out.absolute().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ArgumentError(f"{option} {path!r}: {str(parent)!r} is not a directory")
+    try:  # the real test (permission bits say nothing for root or on read-only mounts)
+        fd, probe = tempfile.mkstemp(prefix=".saem-repro-probe.", dir=parent)
+    except OSError as exc:
+        raise ArgumentError(f"{option} {path!r}: cannot write in {str(parent)!r} ({exc.strerror})") from None
+    os.close(fd)
+    os.unlink(probe)
+    return out
 
 
-def _cmd_run(args: argparse.Namespace) -> None:
-    import numpy as np
-    from tqdm.auto import tqdm
+def _load(env: str):
+    from saem_repro.models.registry import load_env
 
-    from saem_repro.learners.saem import DEFAULT_SCHEDULE, parse_schedule, run_saem
-    from saem_repro.models import load_env
-
-    out = Path(args.out)
-    if out.suffix not in (".parquet", ".csv"):
-        raise ArgumentError(f"--out {args.out!r}: expected a .parquet or .csv file")
-    if args.policy_out is not None and Path(args.policy_out).suffix != ".csv":
-        raise ArgumentError(f"--policy-out {args.policy_out!r}: expected a .csv file")
     try:
-        model = load_env(args.env)
+        return load_env(env)
     except (SaemReproError, OSError) as exc:
-        raise ArgumentError(f"--env {args.env!r}: {exc}") from None
-    defaults = ENV_DEFAULTS.get(str(args.env), FILE_DEFAULTS)
-    iterations = args.iterations if args.iterations is not None else defaults["iterations"]
-    delta = args.delta if args.delta is not None else defaults["delta"]
-    if delta is None:
-        delta = model.discount
+        raise ArgumentError(f"--env {env!r}: {exc}") from None
+
+
+def _resolve_delta(env: str, model, delta: float | None) -> float:
+    """The ``delta`` of the run: ``--delta``, else the registry's, else :func:`default_delta`."""
+    from saem_repro.models.registry import EXPERIMENTS, default_delta
+
     gamma = model.discount
-    if args.variant != "finite" and gamma >= 1.0:
-        raise ArgumentError(
-            f"--env {args.env!r}: discount {gamma!r}: variant {args.variant!r} "
-            "needs gamma < 1; use --variant finite --horizon H for an undiscounted model"
-        )
-    if args.variant != "infinite":
-        if args.delta is not None:
-            raise ArgumentError(f"--delta: variant {args.variant!r} does not use delta")
-        delta = None  # only the infinite-horizon variant has a length parameter delta
-    elif not (gamma < delta < 1.0 or np.isclose(delta, gamma, rtol=0, atol=1e-12)):
+    if delta is None:
+        if gamma >= 1.0:
+            return gamma  # undiscounted: only --variant finite applies (checked by the caller)
+        delta = EXPERIMENTS[env].resolved_delta() if env in EXPERIMENTS else default_delta(gamma)
+    if not (gamma < delta < 1.0 or math.isclose(delta, gamma, rel_tol=0.0, abs_tol=1e-12)):
         raise ArgumentError(
             f"--delta {delta!r}: must satisfy gamma < delta < 1 (gamma = {gamma}), "
             f"or equal gamma (the constant-b limit)"
         )
-    schedule = args.schedule or DEFAULT_SCHEDULE
-    try:
-        parse_schedule(schedule)
-    except SaemReproError as exc:
-        raise ArgumentError(f"--schedule: {exc}") from None
-    if args.variant == "finite" and args.horizon is None:
-        raise ArgumentError("--variant finite needs --horizon")
-    if args.q0 < 0:
-        raise ArgumentError(f"--q0 {args.q0!r}: must be >= 0")
+    return delta
 
-    bar = tqdm(
-        total=iterations,
-        desc=f"saem {model.name} m={args.m}",
-        unit="it",
-        delay=2.0,
-        disable=True if args.no_progress else None,
-        file=sys.stderr,
-    )
+
+def _human_bytes(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB"):
+        if n < 1024 or unit == "TiB":
+            return f"{n:.3g} {unit}"
+        n /= 1024
+    raise AssertionError
+
+
+def run_size(model, m: int, iterations: int, mean_length: float, max_length: float) -> tuple[float, float]:
+    """``(steps, bytes)``: expected sampled environment steps of a run and its peak memory.
+
+    ``steps = m * iterations * mean_length``. Memory counts the model's arrays (``P``,
+    ``R``, ``O``: 8 bytes per entry), the dense exact evaluator (an ``(A S)^2`` system when
+    observations depend on the action, else ``S^2``), the sampler's per-block trajectory
+    buffers (12 bytes per step of the longest trajectory, 64 blocks) and the result table
+    (about 100 bytes per row).
+    """
+    S, A = model.n_states, model.n_actions
+    n_obs = model.n_observations if model.is_pomdp else 0
+    arrays = 8.0 * (2 * A * S * S + A * S * n_obs)
+    solve = 8.0 * (A * S) ** 2 if model.is_pomdp else 8.0 * S * S
+    buffers = 64 * 12.0 * max_length
+    return float(m) * iterations * mean_length, arrays + 2 * solve + buffers + 100.0 * (iterations + 1)
+
+
+def _check_run_size(args, model, iterations: int, delta: float) -> float:
+    if args.variant == "finite":
+        mean_length = max_length = args.horizon + 1.0
+    else:
+        p = delta if args.variant == "infinite" else model.discount
+        mean_length = 1.0 / (1.0 - p)
+        max_length = 50.0 * mean_length  # geometric tail: exceeded with probability e^-50 per draw
+    steps, memory = run_size(model, args.m, iterations, mean_length, max_length)
+    if args.m > MAX_M or steps > args.max_steps:
+        raise ArgumentError(
+            f"--m {_short(args.m)} --iterations {iterations}: about {steps:.3g} environment steps "
+            f"(m x iterations x mean length {mean_length:.4g}), ~{steps / NOMINAL_STEPS_PER_S:.3g} s at "
+            f"{NOMINAL_STEPS_PER_S:.0e} steps/s, memory ~{_human_bytes(memory)}; the limit is "
+            f"{args.max_steps:.3g} steps (--max-steps) and m <= {MAX_M:.0e}"
+        )
+    return steps
+
+
+def _learner_options(args, learner, delta: float) -> dict:
+    """Keyword options for ``learner.run``: those the user set, plus the resolved ``delta``."""
+    from saem_repro.learners.saem import DEFAULT_SCHEDULE
+
+    options = {}
+    if args.variant == "infinite" and "delta" in learner.options:
+        options["delta"] = delta
+    # SAEM's options go to every learner that accepts them; a learner that does not is
+    # refused only when the user changed them from their defaults.
+    common = {
+        "schedule": (args.schedule, DEFAULT_SCHEDULE),
+        "variant": (args.variant, "infinite"),
+        "horizon": (args.horizon, None),
+        "q0": (args.q0, 0.0),
+        "nodes": (args.nodes, None),
+        "init": (args.init, None),
+    }
+    for key, (value, default) in common.items():
+        if key in learner.options:
+            if value is not None:
+                options[key] = value
+        elif value != default:
+            raise ArgumentError(f"--{key}: not an option of --algo {learner.name}")
+    for item in args.param:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ArgumentError(f"--param {item!r}: expected KEY=VALUE")
+        if key not in learner.options:
+            accepted = ", ".join(learner.options) or "none"
+            raise ArgumentError(
+                f"--param {key}: not an option of --algo {learner.name} (accepted: {accepted})"
+            )
+        options[key] = _parse_value(key, text)
+    return options
+
+
+def _parse_value(key: str, text: str):
+    for convert in (int, float):
+        try:
+            value = convert(text)
+        except ValueError:
+            continue
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ArgumentError(f"--param {key}={text}: not a finite number")
+        return value
+    return text
+
+
+# --------------------------------------------------------------------------------------
+# Sub-commands
+# --------------------------------------------------------------------------------------
+def _cmd_run(args: argparse.Namespace) -> None:
+    import numpy as np
+    from tqdm.auto import tqdm
+
+    from saem_repro.learners.base import DEFAULT_LEARNER, final_value, get_learner
+    from saem_repro.learners.saem import parse_schedule
+    from saem_repro.models.registry import EXPERIMENTS, FILE_ITERATIONS
+
+    out = check_output_path("--out", args.out, (".parquet", ".csv"))
+    if args.policy_out is not None:
+        check_output_path("--policy-out", args.policy_out, (".csv",))
     if args.init is not None and args.nodes is None:
         raise ArgumentError("--init needs --nodes")
+    algo = args.algo
+    if args.nodes is not None and algo == DEFAULT_LEARNER:
+        algo = "saem-fsc"
+    learner = get_learner(algo)
     if args.nodes is not None:
         from saem_repro.learners.saem_fsc import parse_init
 
@@ -162,52 +395,97 @@ def _cmd_run(args: argparse.Namespace) -> None:
             parse_init(args.init or "uniform")
         except ValueError as exc:
             raise ArgumentError(f"--init: {exc}") from None
+    env = str(args.env)
+    model = _load(env)
+    if args.variant != "finite" and model.discount >= 1.0:
+        raise ArgumentError(
+            f"--env {env!r}: discount {model.discount!r}: variant {args.variant!r} "
+            "needs gamma < 1; use --variant finite --horizon H for an undiscounted model"
+        )
+    if args.variant != "infinite" and args.delta is not None:
+        raise ArgumentError(f"--delta: variant {args.variant!r} does not use delta")
+    iterations = args.iterations
+    if iterations is None:
+        iterations = EXPERIMENTS[env].iterations if env in EXPERIMENTS else FILE_ITERATIONS
+    delta = _resolve_delta(env, model, args.delta)
     try:
-        run = run_saem if args.nodes is None else _fsc_runner(args.nodes, args.init or "uniform")
-        result = run(
+        parse_schedule(args.schedule)
+    except SaemReproError as exc:
+        raise ArgumentError(f"--schedule: {exc}") from None
+    if args.variant == "finite" and args.horizon is None:
+        raise ArgumentError("--variant finite needs --horizon")
+    if args.variant != "finite" and args.horizon is not None:
+        raise ArgumentError(f"--horizon: only --variant finite uses a horizon (got --variant {args.variant})")
+    options = _learner_options(args, learner, delta)
+    if "env_name" in learner.options:
+        options["env_name"] = args.label or (env if env in EXPERIMENTS else model.name)
+    steps = _check_run_size(args, model, iterations, delta)
+    if not args.no_progress and steps >= 1e9:
+        print(
+            f"saem-repro run: about {steps:.3g} environment steps (~{steps / NOMINAL_STEPS_PER_S:.3g} s)",
+            file=sys.stderr,
+        )
+
+    bar = tqdm(
+        total=iterations,
+        desc=f"{learner.name} {model.name} m={args.m}",
+        unit="it",
+        delay=2.0,
+        disable=True if args.no_progress else None,
+        file=sys.stderr,
+    )
+    try:
+        result = learner.run(
             model,
-            args.m,
-            iterations,
-            args.seed,
-            schedule=schedule,
-            delta=delta,
-            variant=args.variant,
-            horizon=args.horizon,
-            q0=args.q0,
-            env_name=args.label or (str(args.env) if str(args.env) in ENV_DEFAULTS else model.name),
+            m=args.m,
+            iterations=iterations,
+            seed=args.seed,
             progress=lambda k: bar.update(1),
+            **options,
         )
     finally:
         bar.close()
+    value = final_value(result.check())
+    if not math.isfinite(value):
+        raise SaemReproError(
+            f"final value {value} is not finite (rewards too large for the discount?); nothing written"
+        )
     with atomic_path(out) as tmp:
         if out.suffix == ".parquet":
             result.table.to_parquet(tmp, index=False)
         else:
             result.table.to_csv(tmp, index=False)
-    if args.policy_out is not None and args.nodes is not None:
-        write_csv(result.controller.to_frame(), args.policy_out)
-    elif args.policy_out is not None:
-        write_policy_csv(model, result.policy, args.policy_out)
-    last = result.table.iloc[-1]
+    if args.policy_out is not None:
+        if isinstance(result.policy, np.ndarray):
+            write_policy_csv(model, result.policy, args.policy_out)
+        else:  # a controller writes its own tidy table (e.g. an FSC's three laws)
+            write_csv(result.policy.to_frame(), args.policy_out)
     print(
-        f"{model.name}: m={args.m} seed={args.seed} iterations={iterations} "
-        f"final value {last['value']:.6g} ({int(last['env_steps'])} env steps) -> {out}"
+        f"{model.name}: {learner.name} m={args.m} seed={args.seed} iterations={iterations} "
+        f"final value {value:.6g} ({int(result.table['env_steps'].iloc[-1])} env steps) -> {out}"
     )
 
 
-def _fsc_runner(n_nodes: int, init: str):
-    """``run_saem``'s signature for an ``n_nodes``-node controller (``--nodes``)."""
-    from saem_repro.learners.saem_fsc import run_saem_fsc
+def _cmd_evaluate(args: argparse.Namespace) -> None:
+    from saem_repro.evaluation.exact import policy_value
+    from saem_repro.io import read_policy_csv
 
-    def run(model, m, iterations, seed, **kw):
-        return run_saem_fsc(model, n_nodes, m, iterations, seed, init=init, **kw)
-
-    return run
+    model = _load(str(args.env))
+    try:
+        policy = read_policy_csv(model, args.policy)
+    except (SaemReproError, OSError) as exc:
+        raise ArgumentError(f"--policy {args.policy!r}: {exc}") from None
+    value = policy_value(model, policy)
+    if not math.isfinite(value):
+        raise SaemReproError(f"the value of {args.policy!r} is {value}, not finite")
+    print(f"{model.name}: value {value!r} of {args.policy}")
 
 
 def _cmd_warm_jit(args: argparse.Namespace) -> None:
     from saem_repro.warm_jit import warm_jit
 
+    if args.out:
+        check_output_path("--out", args.out, (".tsv",))
     report = warm_jit()
     text = report.to_csv(sep="\t", index=False)
     print(text, end="")
@@ -220,22 +498,34 @@ def _cmd_hallway_model(args: argparse.Namespace) -> None:
     from saem_repro.models.hallway import hallway
     from saem_repro.models.pomdp_format import write_pomdp
 
+    check_output_path("--out", args.out, (".pomdp",))
     write_pomdp(hallway(), args.out)
 
 
+COMMANDS = {
+    "run": _cmd_run,
+    "evaluate": _cmd_evaluate,
+    "hallway-model": _cmd_hallway_model,
+    "warm-jit": _cmd_warm_jit,
+}
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit status (0, or 2 for any bad input)."""
     parser = _build_parser()
     command = None
     try:
         args = parser.parse_args(argv)
         command = args.command
-        {"run": _cmd_run, "hallway-model": _cmd_hallway_model, "warm-jit": _cmd_warm_jit}[command](args)
+        COMMANDS[command](args)
     except (SaemReproError, OSError) as exc:
         # The one place a user error becomes its one-line message and exit status 2.
         prog = getattr(exc, "prog", None) or " ".join(filter(None, ("saem-repro", command)))
         lines = str(exc).splitlines() or [type(exc).__name__]
         print(f"{prog}: error: {lines[0]}", file=sys.stderr)
         return 2
+    except SystemExit as exc:  # --help and --version
+        return int(exc.code or 0)
     return 0
 
 

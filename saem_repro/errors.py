@@ -9,6 +9,8 @@ caller would otherwise expect for a bad value.
 class                    raised for
 =======================  ===================================================
 :class:`ModelError`      model arrays: shape, probabilities, absurd numbers
+:class:`DiscountError`   (a ModelError) a method needing ``gamma < 1`` on an
+                         undiscounted model
 :class:`PomdpFormatError`  a malformed ``.pomdp`` text (``file:line: reason``)
 :class:`PolicyError`     a policy table: shape, negative or non-finite entry,
                          a row that is not a distribution
@@ -28,6 +30,7 @@ import numbers
 __all__ = [
     "SaemReproError",
     "ModelError",
+    "DiscountError",
     "PomdpFormatError",
     "PolicyError",
     "ConfigError",
@@ -44,6 +47,10 @@ class SaemReproError(ValueError):
 class ModelError(SaemReproError):
     """A model array has the wrong shape, is not a probability distribution, or holds a
     non-finite or absurdly large number."""
+
+
+class DiscountError(ModelError):
+    """A method that needs ``gamma < 1`` was given an undiscounted model."""
 
 
 class PomdpFormatError(SaemReproError):
@@ -170,7 +177,7 @@ def check_real(
     return value
 
 
-def _short(value: int) -> str:
+def _short(value: int) -> str:  # also used by the CLI
     """An integer for a message: digits, or its order of magnitude when very long."""
     text = str(value)
     return text if len(text) <= 20 else f"{text[:3]}... ({len(text)} digits)"

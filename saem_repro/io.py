@@ -74,20 +74,41 @@ def write_policy_csv(model, policy, path) -> None:
 
 
 def read_policy_csv(model, path):
-    """Inverse of :func:`write_policy_csv` for the same model (validates the names)."""
+    """Inverse of :func:`write_policy_csv` for the same model (validates names and numbers).
+
+    Returns the policy table, shape ``(model.n_policy_inputs, model.n_actions)``. Raises
+    :class:`~saem_repro.errors.PolicyError` naming the file (and line) for a table that does
+    not fit the model; the caller checks the rows (:func:`saem_repro.policies.tabular.check_policy`).
+    """
     import numpy as np
     import pandas as pd
 
-    frame = pd.read_csv(path, dtype={"input": str, "action": str})
+    from saem_repro.errors import PolicyError
+
+    try:
+        frame = pd.read_csv(path, dtype={"input": str, "action": str})
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise PolicyError(f"{path}: not a policy csv ({' '.join(str(exc).split())})") from None
+    missing = [c for c in ("input", "action", "probability") if c not in frame.columns]
+    if missing:
+        raise PolicyError(
+            f"{path}: missing column(s) {', '.join(missing)} (expected input, action, probability)"
+        )
     inputs = list(model.observation_names if model.is_pomdp else model.state_names)
     actions = list(model.action_names)
+    probability = pd.to_numeric(frame["probability"], errors="coerce").to_numpy(dtype=np.float64)
     policy = np.full((len(inputs), len(actions)), np.nan)
-    for row in frame.itertuples(index=False):
-        if row.input not in inputs or row.action not in actions:
-            raise ValueError(
-                f"{path}: unknown input/action {row.input!r}/{row.action!r} for model {model.name}"
+    for line, (x, u, prob) in enumerate(zip(frame["input"], frame["action"], probability), start=2):
+        if x not in inputs or u not in actions:
+            raise PolicyError(f"{path}:{line}: unknown input/action {x!r}/{u!r} for model {model.name}")
+        if not np.isfinite(prob):
+            raise PolicyError(
+                f"{path}:{line}: probability {frame['probability'].iloc[line - 2]!r} is not a finite number"
             )
-        policy[inputs.index(row.input), actions.index(row.action)] = row.probability
+        policy[inputs.index(x), actions.index(u)] = prob
     if np.isnan(policy).any():
-        raise ValueError(f"{path}: policy table is incomplete for model {model.name}")
+        i, j = (int(k) for k in np.argwhere(np.isnan(policy))[0])
+        raise PolicyError(
+            f"{path}: policy table is incomplete for model {model.name} (no row for {inputs[i]!r}/{actions[j]!r})"
+        )
     return policy

@@ -60,10 +60,12 @@ def warm_jit():
     import pandas as pd
 
     from saem_repro.evaluation import exact as evaluation
-    from saem_repro.models import chain, hallway
+    from saem_repro.models.registry import EXPERIMENTS
 
-    # The workflow's settings (config/config.yaml): chain with delta = gamma, Hallway 0.99.
-    models = ((chain(), None), (hallway(), 0.99))
+    # The registry's settings (also the workflow's): chain with delta = gamma, Hallway 0.99.
+    models = tuple(
+        (EXPERIMENTS[env].build(), EXPERIMENTS[env].resolved_delta()) for env in ("chain", "hallway")
+    )
     dispatchers = _package_dispatchers()
     rows = []
 

@@ -10,11 +10,9 @@ from __future__ import annotations
 from typing import Any
 
 from saem_repro.errors import ConfigError
+from saem_repro.models.registry import ENV_NAMES, discount
 
 __all__ = ["ConfigError", "check_schema", "check_config", "resolve_delta", "run_targets"]
-
-#: Discount factor of each built-in experiment (Section 6 of the paper).
-ENV_DISCOUNT = {"chain": 0.99, "hallway": 0.95}
 
 
 def check_schema(config: dict, schema_path) -> None:
@@ -38,7 +36,7 @@ def check_schema(config: dict, schema_path) -> None:
 
 def resolve_delta(env: str, delta: Any) -> float:
     """``delta`` as a number: the string ``'gamma'`` means the ``delta = gamma`` limit."""
-    return ENV_DISCOUNT[env] if delta == "gamma" else float(delta)
+    return discount(env) if delta == "gamma" else float(delta)
 
 
 def check_config(config: dict) -> None:
@@ -49,11 +47,9 @@ def check_config(config: dict) -> None:
     if not envs:
         raise ConfigError("config key 'envs': no experiment configured")
     for env, spec in envs.items():
-        if env not in ENV_DISCOUNT:
-            raise ConfigError(
-                f"config key 'envs.{env}': unknown env (expected one of {sorted(ENV_DISCOUNT)})"
-            )
-        gamma = ENV_DISCOUNT[env]
+        if env not in ENV_NAMES:
+            raise ConfigError(f"config key 'envs.{env}': unknown env (expected one of {sorted(ENV_NAMES)})")
+        gamma = discount(env)
         delta = spec["delta"]
         if delta == "gamma":
             if env != "chain":
@@ -80,9 +76,9 @@ def check_config(config: dict) -> None:
         if env not in envs:
             raise ConfigError(f"config key 'theorem1.deltas.{env}': env is not configured under 'envs'")
         for d in deltas:
-            if not ENV_DISCOUNT[env] < float(d) < 1.0:
+            if not discount(env) < float(d) < 1.0:
                 raise ConfigError(
-                    f"config key 'theorem1.deltas.{env}': {d} must satisfy gamma = {ENV_DISCOUNT[env]} < delta < 1"
+                    f"config key 'theorem1.deltas.{env}': {d} must satisfy gamma = {discount(env)} < delta < 1"
                 )
         if t1["learned_m"] not in envs[env]["ms"]:
             raise ConfigError(f"config key 'theorem1.learned_m': {t1['learned_m']} is not in envs.{env}.ms")

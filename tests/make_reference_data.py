@@ -27,10 +27,11 @@ import numpy as np
 import pandas as pd
 
 from saem_repro.analysis.aggregate import learning_curves
-from saem_repro.evaluation.exact import optimal_mdp, policy_value
+from saem_repro.evaluation.exact import policy_value
 from saem_repro.io import atomic_path
 from saem_repro.models import chain
 from saem_repro.models.hallway import hallway
+from saem_repro.planners.mdp import optimal_mdp
 
 MODELS = {"chain": chain, "hallway": hallway}
 

@@ -3,10 +3,11 @@
 import subprocess
 import sys
 
+import numpy as np
 import pandas as pd
 import pytest
 
-from saem_repro.cli import main
+from saem_repro.cli import _build_parser, main
 from saem_repro.io import read_policy_csv
 from saem_repro.models import chain
 
@@ -52,28 +53,166 @@ def test_csv_output(tmp_path):
     assert len(pd.read_csv(out)) == 3
 
 
+GOOD_POMDP = """discount: 0.999
+values: reward
+states: 2
+actions: 2
+observations: 1
+start: uniform
+T: * uniform
+O: * : * : * 1.0
+R: 0 : 0 : * : * 1.0
+R: 1 : 1 : * : * 0.5
+"""
+
+#: Files a bad case may need, written into tmp_path before the call (never an output).
+INPUTS = {
+    "big.pomdp": GOOD_POMDP.replace("0.5\n", "-1e308\n"),
+    "nan.pomdp": GOOD_POMDP.replace("0.5\n", "nan\n"),
+    "g1.pomdp": GOOD_POMDP.replace("0.999", "1.0"),
+    "wrong.csv": "input,action,probability\nwalls,stay,1.0\n",
+    "short.csv": "input,action,probability\n1,a,0.5\n1,b,0.5\n",
+    "cols.csv": "a,b\n1,2\n",
+    "g1.csv": "input,action,probability\n0,0,0.5\n0,1,0.5\n",
+    "text.csv": "input,action,probability\n" + "".join(f"{s},{a},half\n" for s in "12345" for a in "ab"),
+    "rows.csv": "input,action,probability\n" + "".join(f"{s},{a},0.7\n" for s in "12345" for a in "ab"),
+}
+
 BAD = [
-    (["--env", "chain", "--m", "0"], "--m"),
-    (["--env", "chain", "--m", "-3"], "--m"),
-    (["--env", "chain", "--m", "ten"], "--m"),
-    (["--env", "chain", "--m", "5", "--delta", "0.5"], "--delta"),
-    (["--env", "chain", "--m", "5", "--delta", "1.0"], "--delta"),
-    (["--env", "hallway", "--m", "5", "--delta", "0.9"], "--delta"),
-    (["--env", "maze", "--m", "5"], "--env"),
-    (["--env", "missing.pomdp", "--m", "5"], "--env"),
-    (["--env", "chain", "--m", "5", "--schedule", "fast"], "--schedule"),
-    (["--env", "chain", "--m", "5", "--variant", "finite"], "--horizon"),
-    (["--env", "chain", "--m", "5", "--q0", "-1"], "--q0"),
+    (["run", "--env", "chain", "--m", "0"], "--m"),
+    (["run", "--env", "chain", "--m", "-3"], "--m"),
+    (["run", "--env", "chain", "--m", "ten"], "--m"),
+    (["run", "--env", "chain", "--m", "99999999999999999999999"], "environment steps"),
+    (["run", "--env", "chain", "--m", "1000000000000"], "memory"),
+    (["run", "--env", "chain", "--m", "1000", "--iterations", "2000000"], "--max-steps"),
+    (["run", "--env", "chain", "--m", "5", "--iterations", "99999999999"], "--iterations"),
+    (["run", "--env", "chain", "--m", "5", "--variant", "finite", "--horizon", "0"], "--horizon"),
+    (["run", "--env", "chain", "--m", "5", "--horizon", "5"], "--horizon"),
+    (["run", "--env", "chain", "--m", "5", "--delta", "0.5"], "--delta"),
+    (["run", "--env", "chain", "--m", "5", "--delta", "1.0"], "--delta"),
+    (["run", "--env", "chain", "--m", "5", "--delta", "nan"], "--delta"),
+    (["run", "--env", "chain", "--m", "5", "--delta", "1e999"], "--delta"),
+    (["run", "--env", "hallway", "--m", "5", "--delta", "0.9"], "--delta"),
+    (["run", "--env", "chain", "--m", "5", "--q0", "-1"], "--q0"),
+    (["run", "--env", "chain", "--m", "5", "--q0", "nan"], "--q0"),
+    (["run", "--env", "chain", "--m", "5", "--seed", "-1"], "--seed"),
+    (["run", "--env", "maze", "--m", "5"], "--env"),
+    (["run", "--env", "missing.pomdp", "--m", "5"], "--env"),
+    (["run", "--env", "big.pomdp", "--m", "5"], "big.pomdp:"),
+    (["run", "--env", "nan.pomdp", "--m", "5"], "nan.pomdp:"),
+    (["run", "--env", "chain", "--m", "5", "--schedule", "fast"], "--schedule"),
+    (["run", "--env", "chain", "--m", "5", "--variant", "finite"], "--horizon"),
+    (["run", "--env", "chain", "--m", "5", "--algo", "magic"], "learner"),
+    (["run", "--env", "chain", "--m", "5", "--param", "eps=0.1"], "--param"),
+    (["run", "--env", "chain", "--m", "5", "--param", "eps"], "--param"),
+    (["run", "--env", "chain", "--m", "5", "--policy-out", "{tmp}/p.txt"], "--policy-out"),
+    (["run", "--env", "chain", "--m", "5", "--out", "{tmp}/run.txt"], "--out"),
+    (["run", "--env", "chain", "--m", "5", "--out", "/proc/run.parquet"], "--out"),
+    (["run", "--env", "chain", "--m", "5", "--out", "{tmp}"], "--out"),
+    (["run", "--env", "chain", "--m", "5", "--unknown", "1"], "unrecognized"),
+    (["run", "--m", "5"], "--env"),
+    (["evaluate", "--env", "chain", "--policy", "missing.csv"], "--policy"),
+    (["evaluate", "--env", "chain", "--policy", "wrong.csv"], "wrong.csv:2"),
+    (["evaluate", "--env", "chain", "--policy", "short.csv"], "incomplete"),
+    (["evaluate", "--env", "chain", "--policy", "cols.csv"], "missing column"),
+    (["evaluate", "--env", "chain", "--policy", "text.csv"], "text.csv:2"),
+    (["evaluate", "--env", "chain", "--policy", "rows.csv"], "sums to 1.4"),
+    (["evaluate", "--env", "g1.pomdp", "--policy", "g1.csv"], "needs gamma < 1"),
+    (["run", "--env", "g1.pomdp", "--m", "5"], "--variant finite --horizon H"),
+    (["run", "--env", "hallway", "--m", "5", "--variant", "terminal", "--delta", "0.99"], "does not use delta"),
+    (["run", "--env", "hallway", "--m", "5", "--init", "uniform"], "--init needs --nodes"),
+    (["run", "--env", "hallway", "--m", "5", "--nodes", "2", "--init", "dirichlet:-1"], "--init"),
+    (["run", "--env", "hallway", "--m", "5", "--nodes", "0"], "--nodes"),
+    (["hallway-model", "--out", "{tmp}/hallway.txt"], "--out"),
+    (["warm-jit", "--out", "{tmp}/report.csv"], "--out"),
+    (["frobnicate"], "invalid choice"),
 ]
 
 
-@pytest.mark.parametrize("args,key", BAD)
-def test_bad_arguments_refused(tmp_path, capsys, args, key):
-    out = tmp_path / "run.parquet"
-    assert main(["run", *args, "--out", str(out)]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "error" in err and key in err, err
-    assert not out.exists() and not list(tmp_path.iterdir())
+@pytest.mark.parametrize("args,key", BAD, ids=[" ".join(a) for a, _ in BAD])
+def test_bad_input_one_line_exit_2_nothing_written(tmp_path, capsys, monkeypatch, args, key):
+    """Every bad input: one stderr line naming the problem, exit status 2, no file written."""
+    monkeypatch.chdir(tmp_path)
+    for name, text in INPUTS.items():
+        (tmp_path / name).write_text(text)
+    before = set(tmp_path.iterdir())
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    if args[0] == "run" and "--out" not in args:
+        args += ["--out", str(tmp_path / "run.parquet")]
+    assert main(args) == 2
+    captured = capsys.readouterr()
+    assert captured.err.count("\n") == 1 and "error" in captured.err and key in captured.err, captured.err
+    assert "Traceback" not in captured.err and captured.out == ""
+    assert set(tmp_path.iterdir()) == before
+
+
+def test_default_delta_is_valid_for_a_discount_close_to_one(tmp_path):
+    """Issue 10: a file with gamma = 0.999 runs without --delta; the default is (1 + gamma)/2."""
+    path = tmp_path / "g.pomdp"
+    path.write_text(GOOD_POMDP)
+    out = tmp_path / "run.csv"
+    assert main(["run", "--env", str(path), "--m", "3", "--iterations", "1", "--out", str(out)]) == 0
+    assert pd.read_csv(out)["delta"].iloc[0] == pytest.approx(0.9995, abs=1e-15)
+
+
+def test_non_finite_final_value_is_an_error(tmp_path, capsys):
+    """A learner whose last value is -inf cannot end with exit status 0 or leave a file."""
+    from saem_repro.learners.base import _LOADED, FunctionLearner, LearningResult, register_learner
+
+    def diverge(model, *, m, iterations, seed, progress=None):
+        table = pd.DataFrame(
+            {"iteration": [0, 1], "env_steps": [0, m], "value": [0.0, -np.inf], "wall_time_s": [0.0, 0.0]}
+        )
+        return LearningResult(table=table, policy=model.uniform_policy())
+
+    register_learner(FunctionLearner("diverging", "test learner with a -inf value", diverge))
+    try:
+        out = tmp_path / "run.csv"
+        assert main(["run", "--env", "chain", "--algo", "diverging", "--m", "2", "--out", str(out)]) == 2
+    finally:
+        del _LOADED["diverging"]
+    assert "-inf is not finite" in capsys.readouterr().err and not list(tmp_path.iterdir())
+
+
+def test_evaluate_prints_the_exact_value_of_a_stored_policy(tmp_path, capsys):
+    out, pol = tmp_path / "run.csv", tmp_path / "policy.csv"
+    args = ["run", "--env", "hallway", "--m", "20", "--iterations", "3", "--out", str(out)]
+    assert main([*args, "--policy-out", str(pol), "--no-progress"]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", "--env", "hallway", "--policy", str(pol)]) == 0
+    printed = float(capsys.readouterr().out.split("value ")[1].split()[0])
+    assert printed == pd.read_csv(out)["value"].iloc[-1]  # the same exact evaluation, bit for bit
+
+
+def test_help_and_version(capsys):
+    from saem_repro import __version__
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"saem-repro {__version__}"
+    assert main(["--help"]) == 0
+    top = capsys.readouterr().out
+    assert "example:" in top and "saem-repro run --env chain" in top and "``" not in top
+    assert main(["run", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    # Every option of every sub-command has help text that states its default.
+    parser = _build_parser()
+    subparsers = next(a for a in parser._actions if a.dest == "command").choices
+    for name, sub in subparsers.items():
+        formatter = sub._get_formatter()
+        for action in sub._actions:
+            if action.dest == "help":
+                continue
+            assert action.help, (name, action.dest)
+            assert action.required or "default" in formatter._get_help_string(action), (name, action.dest)
+    assert "(1 + gamma)/2" in text
+
+
+def test_run_accepts_the_finite_variant_on_a_pomdp(tmp_path):
+    """Regression: the default delta was passed to --variant finite, which refuses it."""
+    out = tmp_path / "run.csv"
+    args = ["run", "--env", "hallway", "--m", "5", "--iterations", "1", "--variant", "finite"]
+    assert main([*args, "--horizon", "10", "--out", str(out)]) == 0
+    assert (pd.read_csv(out)["horizon"] == 10).all()
 
 
 def test_malformed_pomdp_file_refused(tmp_path, capsys):

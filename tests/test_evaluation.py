@@ -26,7 +26,6 @@ from saem_repro.evaluation.exact import (
     mdp_policy_value,
     memoryless_policy_value,
     memoryless_policy_value_pairs,
-    optimal_mdp,
     policy_value,
 )
 from saem_repro.evaluation.simulate import (
@@ -38,6 +37,7 @@ from saem_repro.evaluation.simulate import (
 from saem_repro.models import chain
 from saem_repro.models.hallway import hallway as build_hallway
 from saem_repro.models.tabular import DiscountError, TabularModel
+from saem_repro.planners.mdp import optimal_mdp
 
 Z = 5.0
 

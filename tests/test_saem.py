@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from saem_repro.evaluation.exact import optimal_mdp
 from saem_repro.learners.saem import parse_schedule, policy_from_q, run_saem, saem_update_q
 from saem_repro.models import chain
+from saem_repro.planners.mdp import optimal_mdp
 
 
 def test_schedules_values():

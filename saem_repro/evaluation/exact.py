@@ -3,7 +3,7 @@
 Learning curves in the paper report the value of each policy computed with the model:
 "standard MDP policy evaluation" for the chain (Section 6) and "model-based policy
 evaluation of finite state controllers (Hansen, 1998)" for the memoryless Hallway
-policies. This module implements both, plus policy/value iteration for ``V*`` and the
+policies. This module implements both, plus the
 forward propagation of ``E[r_t; pi]`` used by the Theorem 1 checks.
 
 Value (eq. 1): ``V(pi) = E[sum_t gamma^t r_t; pi]`` with ``r_t = r(x_t, u_t)``, the
@@ -34,7 +34,7 @@ __all__ = [
     "expected_reward_table",
     "mdp_policy_value",
     "mdp_policy_q",
-    "optimal_mdp",
+    "mdp_solve",
     "MemorylessEvaluator",
     "PairEvaluator",
     "memoryless_policy_value",
@@ -63,7 +63,22 @@ def _action_independent_O(model: TabularModel) -> bool:
 # -- MDP evaluation ------------------------------------------------------------------------
 
 
-def _mdp_solve(P: np.ndarray, r: np.ndarray, gamma: float, policy: np.ndarray) -> np.ndarray:
+def mdp_solve(P: np.ndarray, r: np.ndarray, gamma: float, policy: np.ndarray) -> np.ndarray:
+    """Solve ``(I - gamma P_pi) V = r_pi`` (dense).
+
+    Parameters
+    ----------
+    P : numpy.ndarray, shape (A, S, S)
+    r : numpy.ndarray, shape (S, A)
+        Expected immediate rewards ``r[s, a]``.
+    gamma : float
+    policy : numpy.ndarray, shape (S, A)
+        A validated state-conditioned policy.
+
+    Returns
+    -------
+    numpy.ndarray, shape (S,)
+    """
     # P_pi[s, s2] = sum_a pi(a|s) P[a, s, s2];  r_pi[s] = sum_a pi(a|s) r[s, a]
     P_pi = np.einsum("sa,ast->st", policy, P)
     r_pi = np.einsum("sa,sa->s", policy, r)
@@ -80,7 +95,7 @@ def mdp_policy_value(model: TabularModel, policy, rewards=None) -> np.ndarray:
     """
     require_discounted(model, "infinite-horizon MDP policy evaluation")
     pi = check_state_policy(model, policy)
-    return _mdp_solve(model.P, expected_reward_table(model, rewards), model.discount, pi)
+    return mdp_solve(model.P, expected_reward_table(model, rewards), model.discount, pi)
 
 
 def mdp_policy_q(model: TabularModel, policy, rewards=None) -> np.ndarray:
@@ -88,69 +103,6 @@ def mdp_policy_q(model: TabularModel, policy, rewards=None) -> np.ndarray:
     r = expected_reward_table(model, rewards)
     V = mdp_policy_value(model, policy, rewards)
     return r + model.discount * np.einsum("ast,t->sa", model.P, V)
-
-
-def _one_hot(actions: np.ndarray, n_actions: int) -> np.ndarray:
-    pol = np.zeros((actions.size, n_actions))
-    pol[np.arange(actions.size), actions] = 1.0
-    return pol
-
-
-def optimal_mdp(
-    model: TabularModel,
-    method: str = "policy_iteration",
-    rewards=None,
-    tol: float = 1e-10,
-    max_iter: int = 100_000,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Optimal value ``V*`` (S,) and a deterministic optimal policy (S, A) of the MDP.
-
-    ``policy_iteration`` (default, exact): evaluate by a linear solve, improve greedily;
-    an action is replaced only if another one is better by more than a relative
-    ``1e-12`` (so ties cannot make the iteration cycle), and it stops when the policy is
-    stable -- then ``V`` satisfies the Bellman optimality equation up to solver rounding.
-
-    ``value_iteration``: iterate ``V <- max_a Q`` from ``V = 0`` until
-    ``||V_{k+1} - V_k||_inf < tol (1 - gamma) / (2 gamma)``; the greedy policy is then
-    ``tol``-optimal (Puterman 1994, Thm 6.3.1). The returned value is the *exact* value
-    of that greedy policy (one linear solve), hence within ``tol`` of ``V*``.
-
-    For a POMDP model this solves the underlying fully observable MDP.
-    """
-    require_discounted(model, "optimal_mdp")
-    gamma = model.discount
-    P = model.P
-    r = expected_reward_table(model, rewards)
-    S, A = model.n_states, model.n_actions
-    if method == "policy_iteration":
-        actions = np.argmax(r, axis=1)
-        for _ in range(max_iter):
-            V = _mdp_solve(P, r, gamma, _one_hot(actions, A))
-            Q = r + gamma * np.einsum("ast,t->sa", P, V)
-            best = np.argmax(Q, axis=1)
-            q_cur = Q[np.arange(S), actions]
-            q_best = Q[np.arange(S), best]
-            tie = 1e-12 * max(1.0, float(np.max(np.abs(Q))))
-            improve = q_best > q_cur + tie
-            if not improve.any():
-                return V, _one_hot(actions, A)
-            actions = np.where(improve, best, actions)
-        raise RuntimeError(f"optimal_mdp: policy iteration did not converge in {max_iter} iterations")
-    if method == "value_iteration":
-        if not tol > 0:
-            raise ValueError(f"tol: must be positive, got {tol!r}")
-        threshold = tol * (1.0 - gamma) / (2.0 * gamma)
-        V = np.zeros(S)
-        for _ in range(max_iter):
-            V_new = np.max(r + gamma * np.einsum("ast,t->sa", P, V), axis=1)
-            done = np.max(np.abs(V_new - V)) < threshold
-            V = V_new
-            if done:
-                actions = np.argmax(r + gamma * np.einsum("ast,t->sa", P, V), axis=1)
-                pol = _one_hot(actions, A)
-                return _mdp_solve(P, r, gamma, pol), pol
-        raise RuntimeError(f"optimal_mdp: value iteration did not reach tol={tol:g} in {max_iter} iterations")
-    raise ValueError(f"method: expected 'policy_iteration' or 'value_iteration', got {method!r}")
 
 
 # -- memoryless (finite-state-controller) evaluation ----------------------------------------

@@ -31,6 +31,7 @@ import pandas as pd
 
 from saem_repro.errors import ArgumentError, check_int, check_real
 from saem_repro.evaluation.exact import FiniteHorizonEvaluator, make_value_function
+from saem_repro.learners.base import FunctionLearner, LearningResult
 from saem_repro.models.tabular import TabularModel
 from saem_repro.sampling.sampler import SaemSampler, iteration_key
 
@@ -124,19 +125,19 @@ def policy_from_q(q: np.ndarray, previous_policy: np.ndarray) -> np.ndarray:
 # The loop
 # --------------------------------------------------------------------------------------
 @dataclass
-class SaemResult:
-    """Outcome of :func:`run_saem`.
+class SaemResult(LearningResult):
+    """Outcome of :func:`run_saem` (a :class:`~saem_repro.learners.base.LearningResult`).
 
     ``table`` has one row per iteration (0 = the initial policy): ``iteration``, ``value``
     (exact value of ``pi_k`` in original reward units: the discounted value, eq. 1, or for
     ``variant="finite"`` the H-step sum of eq. 32), ``env_steps`` (cumulative
     transitions sampled), ``wall_time_s`` (cumulative sampling + update time, excluding
     the exact evaluation, which is not part of the algorithm) and the run parameters.
+    ``policy`` is ``pi_K`` (shape ``(n_policy_inputs, n_actions)``), ``q`` is ``Q_K`` (same
+    shape) and ``policies`` (with ``keep_policies``) stacks ``pi_0 .. pi_K``.
     """
 
-    table: pd.DataFrame
-    policy: np.ndarray
-    q: np.ndarray
+    q: np.ndarray | None = None
     policies: np.ndarray | None = None
 
 
@@ -217,3 +218,16 @@ def run_saem(
         q=q,
         policies=np.stack(history) if history is not None else None,
     )
+
+
+def _run(model: TabularModel, *, m: int, iterations: int, seed: int, progress=None, **options) -> SaemResult:
+    return run_saem(model, m, iterations, seed, progress=progress, **options)
+
+
+#: SAEM behind the learner interface (:mod:`saem_repro.learners.base`): ``--algo saem``.
+LEARNER = FunctionLearner(
+    name="saem",
+    description="SAEM for memoryless policies (Section 5.2, eqs. 38-40)",
+    fn=_run,
+    options=("schedule", "delta", "variant", "horizon", "q0", "env_name", "keep_policies"),
+)

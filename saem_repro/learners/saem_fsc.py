@@ -40,6 +40,7 @@ import pandas as pd
 
 from saem_repro.evaluation.exact import make_value_function
 from saem_repro.evaluation.fsc import FscEvaluator
+from saem_repro.learners.base import FunctionLearner, LearningResult
 from saem_repro.learners.saem import DEFAULT_SCHEDULE, parse_schedule, policy_from_q, saem_update_q
 from saem_repro.models.tabular import TabularModel
 from saem_repro.policies.fsc import ControllerError, FiniteStateController
@@ -198,3 +199,20 @@ def run_saem_fsc(
     for i, (key, val) in enumerate(params.items()):
         table.insert(i, key, val)
     return SaemFscResult(table=table, controller=fsc, q=q)
+
+
+def _run(
+    model: TabularModel, *, m: int, iterations: int, seed: int, progress=None, nodes: int = 1, **options
+):
+    result = run_saem_fsc(model, nodes, m, iterations, seed, progress=progress, **options)
+    return LearningResult(table=result.table, policy=result.controller)
+
+
+#: SAEM for FSCs behind the learner interface (:mod:`saem_repro.learners.base`):
+#: ``--algo saem-fsc`` or ``--nodes N``; the result's ``policy`` is the controller.
+LEARNER = FunctionLearner(
+    name="saem-fsc",
+    description="SAEM for N-node finite-state controllers (footnote 2)",
+    fn=_run,
+    options=("nodes", "init", "schedule", "delta", "variant", "horizon", "q0", "env_name", "evaluate_every"),
+)

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from saem_repro.errors import ModelError
+from saem_repro.errors import DiscountError, ModelError
 
 __all__ = ["TabularModel", "ModelError", "ROW_SUM_ATOL", "MAX_ABS_REWARD", "check_rewards"]
 
@@ -37,10 +37,6 @@ ROW_SUM_ATOL = 1e-5
 #: reward scaling takes differences of rewards; below 1e100 neither can overflow float64
 #: for any discount a float can tell from 1, while larger numbers are a mistake in a file.
 MAX_ABS_REWARD = 1e100
-
-
-class DiscountError(ModelError):
-    """A method that needs ``gamma < 1`` was given an undiscounted model."""
 
 
 def require_discounted(model: TabularModel, method: str) -> None:

@@ -31,13 +31,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from saem_repro.errors import PolicyError
+
 __all__ = ["FiniteStateController", "ControllerError", "ROW_ATOL"]
 
 #: Rows must sum to one within this tolerance (learned rows are normalised in floating point).
 ROW_ATOL = 1e-8
 
 
-class ControllerError(ValueError):
+class ControllerError(PolicyError):
     """A controller table has the wrong shape or a row that is not a distribution."""
 
 

@@ -3,9 +3,9 @@
 import sys
 
 from saem_repro.analysis.aggregate import best_found, final_values, learning_curves, load_runs
-from saem_repro.evaluation.exact import optimal_mdp
 from saem_repro.io import atomic_path
 from saem_repro.models import chain
+from saem_repro.planners.mdp import optimal_mdp
 
 sm = snakemake  # noqa: F821 (injected by Snakemake)
 sys.stderr = open(sm.log[0], "w")

@@ -5,8 +5,8 @@ import sys
 import pandas as pd
 
 from saem_repro.analysis.plotting import plot_fig1_chain, plot_fig2_hallway, plot_sample_size, save_figure
-from saem_repro.evaluation.exact import optimal_mdp
 from saem_repro.models import chain
+from saem_repro.planners.mdp import optimal_mdp
 
 sm = snakemake  # noqa: F821 (injected by Snakemake)
 sys.stderr = open(sm.log[0], "w")

@@ -16,16 +16,17 @@ import time
 
 import pandas as pd
 
-from saem_repro.evaluation.exact import optimal_mdp
 from saem_repro.io import write_csv, write_text_atomic
 from saem_repro.learners.saem import run_saem
-from saem_repro.models import chain, hallway
+from saem_repro.models import chain
+from saem_repro.models.registry import EXPERIMENTS
+from saem_repro.planners.mdp import optimal_mdp
 
 SCHEDULES = ["constant:1", "constant:0.5", "power:0.6", "power:1", "burnin:50,power:0.6"]
 GRID = {
-    # env: (model factory, delta, ms, iterations, checkpoints)
-    "chain": (chain, None, [10, 50], 1000, [100, 200, 500, 1000]),
-    "hallway": (hallway, 0.99, [100, 1000], 500, [100, 200, 500]),
+    # env: (ms, iterations, checkpoints); the model and its delta come from the registry
+    "chain": ([10, 50], 1000, [100, 200, 500, 1000]),
+    "hallway": ([100, 1000], 500, [100, 200, 500]),
 }
 
 
@@ -38,8 +39,8 @@ def main(argv=None) -> None:
 
     rows = []
     for env in args.envs:
-        make, delta, ms, iterations, checkpoints = GRID[env]
-        model = make()
+        ms, iterations, checkpoints = GRID[env]
+        model, delta = EXPERIMENTS[env].build(), EXPERIMENTS[env].resolved_delta()
         for m, schedule, seed in itertools.product(ms, SCHEDULES, range(args.seeds)):
             t0 = time.perf_counter()
             table = run_saem(model, m, iterations, seed, schedule=schedule, delta=delta).table

@@ -5,9 +5,9 @@ import sys
 import pandas as pd
 
 from saem_repro.analysis.claims import section6_claims, summary_markdown
-from saem_repro.evaluation.exact import optimal_mdp
 from saem_repro.io import write_text_atomic
 from saem_repro.models.pomdp_format import read_pomdp
+from saem_repro.planners.mdp import optimal_mdp
 
 sm = snakemake  # noqa: F821 (injected by Snakemake)
 sys.stderr = open(sm.log[0], "w")
