@@ -142,7 +142,7 @@ def test_initialisations_and_bad_input():
     assert np.array_equal(d.node, initial_controller(HALLWAY, 3, "dirichlet:0.5", 0).node)
     assert not np.array_equal(d.node, initial_controller(HALLWAY, 3, "dirichlet:0.5", 1).node)
     assert not np.allclose(initial_controller(HALLWAY, 3, "dirichlet-all:1", 0).action, 0.2)
-    for bad in ("dirichlet:0", "dirichlet:x", "uniform:2", "split"):
+    for bad in ("dirichlet:0", "dirichlet:x", "uniform:2", "split:-1", "splitting"):
         with pytest.raises(ValueError, match="init"):
             parse_init(bad)
     with pytest.raises(ControllerError, match="n_nodes"):
@@ -188,3 +188,25 @@ def test_cli_nodes_one_equals_the_memoryless_cli_run_and_bad_arguments_exit_2(tm
         err = capsys.readouterr().err.strip()
         assert msg in err and "\n" not in err
         assert not target.exists()
+
+
+def test_node_splitting_keeps_the_value_and_the_statistic_scale():
+    from saem_repro.learners.saem_fsc import split_nodes, split_schedule
+
+    rng = np.random.default_rng(4)
+    f = FiniteStateController.dirichlet(rng, 3, 21, 5)
+    q = (f.action * 2.0, f.node * 3.0, f.initial * 4.0)
+    g, q2 = split_nodes(f, q, 5, rng, 1.0)
+    assert g.n_nodes == 5
+    assert FscEvaluator(HALLWAY, 5).value(g) == pytest.approx(FscEvaluator(HALLWAY, 3).value(f), rel=1e-12)
+    for a, b in zip(q, q2):
+        assert b.sum() == pytest.approx(a.sum(), rel=1e-12)
+    assert not np.allclose(g.node[:, :, 0], g.node[:, :, 3])  # the copies are reached differently
+    assert split_schedule(16, 200) == {40: 2, 80: 4, 120: 8, 160: 16}
+    assert split_schedule(5, 100) == {25: 2, 50: 4, 75: 5}
+    r = run_saem_fsc(HALLWAY, 4, 60, 9, 0, schedule="constant:0.7", delta=0.99, init="split:1")
+    assert r.table["active_nodes"].tolist() == [1, 1, 1, 2, 2, 2, 4, 4, 4, 4]
+    assert r.controller.n_nodes == 4
+    # Until the first split the run is the memoryless run.
+    a = run_saem(HALLWAY, 60, 2, 0, schedule="constant:0.7", delta=0.99)
+    assert a.table["value"].tolist() == r.table["value"].iloc[:3].tolist()

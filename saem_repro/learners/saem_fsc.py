@@ -20,7 +20,17 @@ the nodes. ``init`` chooses how to break the symmetry:
 * ``"uniform"`` -- all laws uniform (the memoryless start of the paper when ``N = 1``);
 * ``"dirichlet:c"`` -- ``pi`` uniform, every row of ``eta`` and ``iota`` drawn from a
   symmetric Dirichlet(``c``) (random node dynamics, unbiased actions);
-* ``"dirichlet-all:c"`` -- all three laws drawn from Dirichlet(``c``).
+* ``"dirichlet-all:c"`` -- all three laws drawn from Dirichlet(``c``);
+* ``"split:c"`` -- node splitting: start with one node (the memoryless learner) and
+  double the number of nodes ``L = ceil(log2 N)`` times, at iterations
+  ``round(j * iterations / (L + 1))``, ``j = 1..L`` (the last split only splits as many
+  nodes as ``N`` needs). A split copies node ``n`` into ``n`` and ``n + N_cur`` with the
+  same action law and divides every transition *into* ``n`` between the two copies by a
+  fraction ``p ~ Beta(c, c)`` drawn per row entry (and the ``Q`` tables likewise, halved
+  for the copied source rows, so they stay on the scale of the statistic). The split
+  controller behaves exactly as before the split (its value is unchanged); the random
+  fractions make the copy a node reaches depend on the history, which is what lets the
+  copies' action laws specialise.
 
 Random initial laws are drawn from ``numpy.random.default_rng([seed, 0xF5C, N])``, a
 stream disjoint from the sampling keys. With ``N = 1`` and ``init="uniform"`` the run is
@@ -48,6 +58,8 @@ from saem_repro.sampling.fsc_sampler import FscSampler
 from saem_repro.sampling.sampler import iteration_key
 
 __all__ = [
+    "split_schedule",
+    "split_nodes",
     "INIT_KINDS",
     "parse_init",
     "initial_controller",
@@ -56,15 +68,15 @@ __all__ = [
     "run_saem_fsc",
 ]
 
-INIT_KINDS = ("uniform", "dirichlet", "dirichlet-all")
-_INIT = re.compile(r"^(?P<kind>uniform|dirichlet|dirichlet-all)(?::(?P<c>[0-9.eE+-]+))?$")
+INIT_KINDS = ("uniform", "dirichlet", "dirichlet-all", "split")
+_INIT = re.compile(r"^(?P<kind>uniform|dirichlet|dirichlet-all|split)(?::(?P<c>[0-9.eE+-]+))?$")
 
 
 def parse_init(spec: str) -> tuple[str, float]:
     """``(kind, concentration)`` of an init spec (module docstring); ``ValueError`` names it."""
     match = _INIT.match(str(spec).strip())
     if not match:
-        raise ValueError(f"init {spec!r}: expected 'uniform', 'dirichlet:c' or 'dirichlet-all:c'")
+        raise ValueError(f"init {spec!r}: expected 'uniform', 'dirichlet:c', 'dirichlet-all:c' or 'split:c'")
     kind = match["kind"]
     if kind == "uniform":
         if match["c"] is not None:
@@ -83,13 +95,68 @@ def initial_controller(model: TabularModel, n_nodes: int, init: str, seed: int) 
     """The starting controller for ``init`` (module docstring)."""
     kind, c = parse_init(init)
     O, A = model.n_policy_inputs, model.n_actions
-    if kind == "uniform" or n_nodes == 1 and kind == "dirichlet":
+    if kind == "split":
+        n_nodes = 1  # grown by split_nodes during the run
+    if kind in ("uniform", "split") or n_nodes == 1 and kind == "dirichlet":
         return FiniteStateController.uniform(n_nodes, O, A)
     rng = np.random.default_rng([int(seed), 0xF5C, int(n_nodes)])
     rand = FiniteStateController.dirichlet(rng, n_nodes, O, A, c)
     if kind == "dirichlet-all":
         return rand
     return FiniteStateController(np.full((n_nodes, O, A), 1.0 / A), rand.node, rand.initial)
+
+
+def split_schedule(n_nodes: int, iterations: int) -> dict[int, int]:
+    """``{iteration: node count after the split}`` of ``init="split:c"`` (module docstring)."""
+    counts, n = [], 1
+    while n < n_nodes:
+        n = min(2 * n, n_nodes)
+        counts.append(n)
+    L = len(counts)
+    return {round(j * iterations / (L + 1)): counts[j - 1] for j in range(1, L + 1)}
+
+
+def split_nodes(fsc: FiniteStateController, q, target: int, rng: np.random.Generator, c: float):
+    """Split nodes ``0 .. target - N - 1`` into copies ``N .. target - 1`` (module docstring).
+
+    Returns the new controller and ``Q`` tables. ``P(node pair)`` and the action law are
+    unchanged, so the value is unchanged.
+    """
+    N = fsc.n_nodes
+    k = target - N
+    if not 0 < k <= N:
+        raise ValueError(f"split: cannot go from {N} to {target} nodes")
+    src = np.concatenate([np.arange(N), np.arange(k)])  # new node -> the node it copies
+    new = []
+    for table, qq in ((fsc, None), (None, q)):
+        pi = table.action if table is not None else qq[0]
+        eta = table.node if table is not None else qq[1]
+        iota = table.initial if table is not None else qq[2]
+        new.append((pi, eta, iota))
+    # One fraction per (row, destination) entry, shared by the law and its Q table.
+    p_eta = rng.beta(c, c, size=(N, fsc.n_inputs, k))
+    p_iota = rng.beta(c, c, size=(fsc.n_inputs, k))
+    out = []
+    for j, (pi, eta, iota) in enumerate(new):
+        is_q = j == 1
+        pi2 = pi[src].copy()
+        eta2 = np.zeros((target, fsc.n_inputs, target))
+        eta2[:, :, :N] = eta[src]
+        eta2[:, :, N:] = eta[src][:, :, :k] * (1.0 - np.concatenate([p_eta, p_eta[:k]]))
+        eta2[:, :, :k] *= np.concatenate([p_eta, p_eta[:k]])
+        iota2 = np.zeros((fsc.n_inputs, target))
+        iota2[:, :N] = iota
+        iota2[:, N:] = iota[:, :k] * (1.0 - p_iota)
+        iota2[:, :k] *= p_iota
+        if is_q:
+            # Copied source rows share the visits of the original: halve both.
+            pi2[:k] *= 0.5
+            pi2[N:] *= 0.5
+            eta2[:k] *= 0.5
+            eta2[N:] *= 0.5
+        out.append((pi2, eta2, iota2))
+    fsc2 = FiniteStateController(*(normalise_rows(t, t) for t in out[0]))
+    return fsc2, out[1]
 
 
 def normalise_rows(q: np.ndarray, previous: np.ndarray) -> np.ndarray:
@@ -155,13 +222,29 @@ def run_saem_fsc(
 
     fsc = initial_controller(model, n_nodes, init, seed)
     q = tuple(np.full_like(t, q0) for t in (fsc.action, fsc.node, fsc.initial))
+    kind, conc = parse_init(init)
+    splits = split_schedule(n_nodes, iterations) if kind == "split" else {}
+    split_rng = np.random.default_rng([int(seed), 0x5B1, n_nodes])
+    evaluators = {n_nodes: value_of}
+
+    def current_value(f):
+        if f.n_nodes not in evaluators:
+            if f.n_nodes == 1:
+                one = make_value_function(model)
+                evaluators[1] = lambda g: one(g.action[0])
+            else:
+                evaluators[f.n_nodes] = FscEvaluator(model, f.n_nodes).value
+        return evaluators[f.n_nodes](f)
+
     rows = []
     env_steps = 0
     learn_time = 0.0
 
     def record(k: int, alpha: float) -> None:
         evaluate = k % evaluate_every == 0 or k == iterations
-        rows.append((k, value_of(fsc) if evaluate else np.nan, env_steps, learn_time, alpha))
+        rows.append(
+            (k, current_value(fsc) if evaluate else np.nan, env_steps, learn_time, alpha, fsc.n_nodes)
+        )
 
     record(0, np.nan)
     for k in range(1, iterations + 1):
@@ -174,14 +257,17 @@ def run_saem_fsc(
             normalise_rows(q[1], fsc.node),
             normalise_rows(q[2], fsc.initial),
         )
+        if k in splits:
+            fsc, q = split_nodes(fsc, q, splits[k], split_rng, conc)
         learn_time += time.perf_counter() - t0
         env_steps += stat.env_steps
         record(k, alpha)
         if progress is not None:
             progress(k)
 
-    table = pd.DataFrame(rows, columns=["iteration", "value", "env_steps", "wall_time_s", "alpha"])
-    table = table.astype({"iteration": "int64", "env_steps": "int64"})
+    cols = ["iteration", "value", "env_steps", "wall_time_s", "alpha", "active_nodes"]
+    table = pd.DataFrame(rows, columns=cols)
+    table = table.astype({"iteration": "int64", "env_steps": "int64", "active_nodes": "int64"})
     params = {
         "env": env_name or model.name,
         "m": int(m),

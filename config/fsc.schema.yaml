@@ -1,0 +1,46 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: FSC experiment configuration (config/fsc.yaml)
+type: object
+additionalProperties: false
+required: [delta, init, seeds, envs, gradient]
+properties:
+  schedule: {type: [string, "null"]}
+  delta: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+  init: {type: string}
+  seeds: {type: integer, minimum: 1}
+  checkpoints: {type: integer, minimum: 1, default: 25}
+  envs:
+    type: object
+    minProperties: 1
+    additionalProperties:
+      type: object
+      additionalProperties: false
+      required: [source, nodes, iterations]
+      properties:
+        source: {type: string}
+        nodes: {type: array, minItems: 1, items: {type: integer, minimum: 1}}
+        iterations:
+          type: object
+          minProperties: 1
+          additionalProperties: {type: integer, minimum: 1}
+  gradient:
+    type: object
+    additionalProperties: false
+    required: [restarts, steps, lr]
+    properties:
+      restarts: {type: integer, minimum: 1}
+      steps: {type: integer, minimum: 1}
+      lr: {type: number, exclusiveMinimum: 0}
+  extra:
+    type: array
+    items:
+      type: object
+      additionalProperties: false
+      required: [env, nodes, m, iterations, seeds, inits]
+      properties:
+        env: {type: string}
+        nodes: {type: array, minItems: 1, items: {type: integer, minimum: 1}}
+        m: {type: integer, minimum: 1}
+        iterations: {type: integer, minimum: 1}
+        seeds: {type: integer, minimum: 1}
+        inits: {type: array, minItems: 1, items: {type: string}}

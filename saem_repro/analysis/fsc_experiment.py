@@ -1,0 +1,358 @@
+"""The finite-state-controller experiments (issue 12): SAEM-FSC runs, the exact-gradient
+reference per ``N``, the summary table and the figure.
+
+Command line (used by ``workflow/rules/fsc.smk``)::
+
+    python -m saem_repro.analysis.fsc_experiment runs --env hallway --nodes 4 --m 1000 \\
+        --seeds 0-19 --iterations 200 --schedule constant:0.7 --delta 0.99 --init dirichlet:1 --out X.parquet
+    python -m saem_repro.analysis.fsc_experiment gradient --env hallway --nodes 4 --restarts 4 \\
+        --steps 2000 --lr 0.1 --out Y.csv
+    python -m saem_repro.analysis.fsc_experiment report --runs A.parquet ... --gradient B.csv ... \\
+        --csv results/fsc.csv --md results/fsc.md --figure figures/fsc
+
+Every output is written atomically; bad arguments print one line and exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from saem_repro.io import atomic_path, write_csv, write_text_atomic
+
+__all__ = ["run_cell", "gradient_cell", "summarise", "plot_fsc", "main"]
+
+
+def _model(env: str):
+    from saem_repro.models import load_env
+
+    return load_env(env)
+
+
+def warm_fsc_kernels() -> str:
+    """Compile (or load from Numba's cache) the serial and threaded FSC kernels; a report."""
+    from saem_repro.models import hallway
+    from saem_repro.policies.fsc import FiniteStateController
+    from saem_repro.sampling.fsc_sampler import FscSampler
+
+    model = hallway()
+    sampler = FscSampler(model, delta=0.99)
+    fsc = FiniteStateController.uniform(2, model.n_policy_inputs, model.n_actions)
+    lines = []
+    for parallel in (False, True):
+        t0 = time.perf_counter()
+        sampler.fsc_statistic(fsc, 4, 1, parallel=parallel)
+        lines.append(f"fsc_statistic parallel={parallel}\t{time.perf_counter() - t0:.3f} s")
+    return "\n".join(lines) + "\n"
+
+
+def run_cell(
+    env: str,
+    label: str,
+    n_nodes: int,
+    m: int,
+    seeds: list[int],
+    iterations: int,
+    schedule: str,
+    delta: float,
+    init: str,
+    checkpoints: int = 25,
+) -> pd.DataFrame:
+    """SAEM-FSC runs for every seed; only the evaluated iterations (about ``checkpoints``
+    per run, and the last) are kept. Columns of
+    :class:`saem_repro.learners.saem_fsc.SaemFscResult` tables (``env`` = ``label``)."""
+    from saem_repro.learners.saem_fsc import run_saem_fsc
+
+    model = _model(env)
+    every = max(1, iterations // checkpoints)
+    tables = []
+    for seed in seeds:
+        res = run_saem_fsc(
+            model,
+            n_nodes,
+            m,
+            iterations,
+            seed,
+            schedule=schedule,
+            delta=delta,
+            init=init,
+            env_name=label,
+            evaluate_every=every,
+        )
+        t = res.table.dropna(subset=["value"]).copy()
+        # How deterministic the final laws are: what freezes pi ∝ Q (paper_notes.md).
+        c = res.controller
+        t["pi_rows_deterministic"] = float(np.mean(c.action.max(axis=-1) > 0.99))
+        t["eta_rows_deterministic"] = float(np.mean(c.node.max(axis=-1) > 0.99)) if c.n_nodes > 1 else 1.0
+        tables.append(t)
+    return pd.concat(tables, ignore_index=True)
+
+
+def gradient_cell(
+    env: str, label: str, n_nodes: int, restarts: int, steps: int, lr: float, seed: int = 0
+) -> pd.DataFrame:
+    """Exact-gradient reference: one row per restart (``env, n_nodes, restart, value,
+    steps, lr, wall_time_s``)."""
+    from saem_repro.evaluation.fsc import FscEvaluator
+    from saem_repro.planners.fsc_gradient import ascend
+
+    model = _model(env)
+    ev = FscEvaluator(model, n_nodes)
+    rows = []
+    for j in range(restarts):
+        t0 = time.perf_counter()
+        res = ascend(ev, np.random.default_rng([seed, n_nodes, j]), steps=steps, lr=lr)
+        # Near-determinism of the optimum: share of eta rows with one entry above 0.99.
+        det = float(np.mean(res.controller.node.max(axis=-1) > 0.99)) if n_nodes > 1 else 1.0
+        rows.append((label, n_nodes, j, res.value, steps, lr, det, time.perf_counter() - t0))
+    cols = ["env", "n_nodes", "restart", "value", "steps", "lr", "eta_rows_deterministic", "wall_time_s"]
+    return pd.DataFrame(rows, columns=cols)
+
+
+def summarise(runs: pd.DataFrame, gradient: pd.DataFrame) -> pd.DataFrame:
+    """One row per ``(env, init, n_nodes, m)``: final value over seeds (mean, std, min,
+    median, max, n), env steps, the best run (seed), the best value at any checkpoint, and
+    the exact-gradient reference for the same ``N`` (best and median over restarts)."""
+    keys = ["env", "init", "n_nodes", "m", "iterations"] + [k for k in ("schedule", "delta") if k in runs]
+    last = runs.sort_values("iteration").groupby(keys + ["seed"]).tail(1)
+    best_any = runs.groupby(keys)["value"].max().rename("best_checkpoint")
+    g = last.groupby(keys)
+    table = (
+        g["value"]
+        .agg(["mean", "std", "min", "median", "max", "count"])
+        .rename(
+            columns={
+                "count": "n_runs",
+                "mean": "final_mean",
+                "std": "final_std",
+                "min": "final_min",
+                "median": "final_median",
+                "max": "final_max",
+            }
+        )
+    )
+    table["best_seed"] = g.apply(lambda d: int(d.loc[d["value"].idxmax(), "seed"]), include_groups=False)
+    table["env_steps_mean"] = g["env_steps"].mean()
+    for col in ("pi_rows_deterministic", "eta_rows_deterministic"):
+        if col in last:
+            table[col] = g[col].mean()
+    table = table.join(best_any)
+    ref = gradient.groupby(["env", "n_nodes"])["value"].agg(gradient_best="max", gradient_median="median")
+    table = table.reset_index().merge(ref.reset_index(), on=["env", "n_nodes"], how="left")
+    return table
+
+
+def markdown(table: pd.DataFrame, gradient: pd.DataFrame) -> str:
+    """``results/fsc.md``: the summary and the restarts of the reference."""
+    cols = [
+        "env",
+        "init",
+        "n_nodes",
+        "m",
+        "iterations",
+        "n_runs",
+        "final_mean",
+        "final_std",
+        "final_min",
+        "final_max",
+        "best_seed",
+        "pi_rows_deterministic",
+        "eta_rows_deterministic",
+        "gradient_best",
+    ]
+    cols = [c for c in cols if c in table]
+    lines = [
+        "# Finite-state controllers: SAEM (model-free) vs exact-gradient ascent (model-based)",
+        "",
+        "Final exact value of SAEM-FSC over seeds (schedule and delta in results/fsc.csv), the share of "
+        "action / node-transition rows of the final controllers with one entry above 0.99, and the best "
+        "of the exact-gradient restarts for the same N.",
+        "",
+        table[cols].to_markdown(index=False, floatfmt=".3f"),
+        "",
+        "## Exact-gradient restarts",
+        "",
+        gradient.to_markdown(index=False, floatfmt=".4f"),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def plot_fsc(
+    runs: pd.DataFrame,
+    gradient: pd.DataFrame,
+    env: str,
+    init: str | None = None,
+    iterations: dict | None = None,
+):
+    """Value against environment steps: one panel per ``m``, one colour per ``N`` (mean over
+    seeds, band = min..max), the exact-gradient best for the same ``N`` dashed. ``init``
+    and ``iterations`` (``{m: iterations}``) select the main grid's runs."""
+    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
+
+    from saem_repro.analysis.plotting import STYLE_PATH
+
+    sel = runs[runs["env"] == env]
+    if init is not None:
+        sel = sel[sel["init"] == init]
+    if iterations is not None:
+        sel = sel[sel["m"].map(iterations) == sel["iterations"]]
+    ms = sorted(sel["m"].unique())
+    nodes = sorted(sel["n_nodes"].unique())
+    colours = ["#000000", "#0072B2", "#009E73", "#D55E00", "#CC79A7", "#E69F00", "#56B4E9"]
+    with plt.style.context(STYLE_PATH, after_reset=True):
+        fig = Figure(figsize=(2.6 * max(1, len(ms)), 3.0), layout="constrained")
+        axes = fig.subplots(1, max(1, len(ms)), sharey=True, squeeze=False)[0]
+        for ax, m in zip(axes, ms):
+            for c, n in zip(colours, nodes):
+                d = sel[(sel["m"] == m) & (sel["n_nodes"] == n)]
+                curve = d.groupby("iteration").agg(
+                    steps=("env_steps", "mean"),
+                    mean=("value", "mean"),
+                    lo=("value", "min"),
+                    hi=("value", "max"),
+                )
+                ax.plot(curve["steps"], curve["mean"], color=c, label=f"N={n}")
+                ax.fill_between(curve["steps"], curve["lo"], curve["hi"], color=c, alpha=0.12, linewidth=0)
+                ref = gradient[(gradient["env"] == env) & (gradient["n_nodes"] == n)]["value"]
+                if len(ref):
+                    ax.axhline(ref.max(), color=c, linestyle="--", linewidth=0.8)
+            ax.set_xscale("log")
+            ax.set_title(f"m = {m}")
+            ax.set_xlabel("environment steps")
+        axes[0].set_ylabel(r"value $V$ (exact)")
+        axes[-1].legend(loc="lower right", fontsize="small")
+    return fig
+
+
+# -- command line ------------------------------------------------------------------------------
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):
+        raise SystemExit(_fail(f"{self.prog}: error: {message}"))
+
+
+def _fail(message: str) -> int:
+    print(message.splitlines()[0], file=sys.stderr)
+    return 2
+
+
+def _seeds(text: str) -> list[int]:
+    try:
+        if "-" in text:
+            lo, hi = (int(x) for x in text.split("-"))
+            out = list(range(lo, hi + 1))
+        else:
+            out = [int(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected 'a-b' or 'a,b,c'") from None
+    if not out or min(out) < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected non-negative seeds")
+    return out
+
+
+def _pos(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {v}")
+    return v
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = _Parser(prog="fsc_experiment")
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+    r = sub.add_parser("runs")
+    r.add_argument("--env", required=True)
+    r.add_argument("--label", required=True)
+    r.add_argument("--nodes", type=_pos, required=True)
+    r.add_argument("--m", type=_pos, required=True)
+    r.add_argument("--seeds", type=_seeds, required=True)
+    r.add_argument("--iterations", type=_pos, required=True)
+    r.add_argument("--schedule", required=True)
+    r.add_argument("--delta", type=float, required=True)
+    r.add_argument("--init", required=True)
+    r.add_argument("--checkpoints", type=_pos, default=25)
+    r.add_argument("--out", required=True)
+    g = sub.add_parser("gradient")
+    g.add_argument("--env", required=True)
+    g.add_argument("--label", required=True)
+    g.add_argument("--nodes", type=_pos, required=True)
+    g.add_argument("--restarts", type=_pos, required=True)
+    g.add_argument("--steps", type=_pos, required=True)
+    g.add_argument("--lr", type=float, required=True)
+    g.add_argument("--out", required=True)
+    rep = sub.add_parser("report")
+    rep.add_argument("--runs", nargs="+", required=True)
+    rep.add_argument("--gradient", nargs="+", required=True)
+    rep.add_argument("--csv", required=True)
+    rep.add_argument("--md", required=True)
+    rep.add_argument("--figure", required=True, help="figure stem (writes .png and .pdf per env)")
+    rep.add_argument("--init", default=None, help="init drawn in the figure (default: all)")
+    w = sub.add_parser("warm-jit")
+    w.add_argument("--out", required=True)
+    try:
+        args = p.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    try:
+        if args.cmd == "runs":
+            from saem_repro.learners.saem import parse_schedule
+            from saem_repro.learners.saem_fsc import parse_init
+
+            parse_schedule(args.schedule)
+            parse_init(args.init)
+            table = run_cell(
+                args.env,
+                args.label,
+                args.nodes,
+                args.m,
+                args.seeds,
+                args.iterations,
+                args.schedule,
+                args.delta,
+                args.init,
+                args.checkpoints,
+            )
+            with atomic_path(args.out) as tmp:
+                table.to_parquet(tmp, index=False)
+        elif args.cmd == "warm-jit":
+            write_text_atomic(args.out, warm_fsc_kernels())
+        elif args.cmd == "gradient":
+            if not args.lr > 0:
+                return _fail(f"fsc_experiment gradient: error: --lr {args.lr!r}: must be > 0")
+            write_csv(
+                gradient_cell(args.env, args.label, args.nodes, args.restarts, args.steps, args.lr), args.out
+            )
+        else:
+            from saem_repro.analysis.plotting import save_figure
+
+            runs = pd.concat([pd.read_parquet(f) for f in args.runs], ignore_index=True)
+            grad = pd.concat([pd.read_csv(f) for f in args.gradient], ignore_index=True)
+            table = summarise(runs, grad)
+            write_csv(table, args.csv)
+            write_text_atomic(args.md, markdown(table, grad))
+            for env in sorted(runs["env"].unique()):
+                stem = Path(f"{args.figure}_{env}")
+                # The main grid: the most common iteration count of each m.
+                main = (
+                    runs[runs["env"] == env]
+                    if args.init is None
+                    else runs[(runs["env"] == env) & (runs["init"] == args.init)]
+                )
+                its = main.groupby("m")["iterations"].agg(lambda v: v.value_counts().idxmax()).to_dict()
+                save_figure(plot_fsc(runs, grad, env, args.init, its), stem)
+    except (ValueError, OSError) as exc:
+        return _fail(f"fsc_experiment {args.cmd}: error: {exc}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

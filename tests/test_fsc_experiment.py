@@ -1,0 +1,70 @@
+"""The FSC experiment driver: runs, reference, summary, figure and its command line."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from saem_repro.analysis.fsc_experiment import gradient_cell, main, markdown, plot_fsc, run_cell, summarise
+
+
+@pytest.fixture(scope="module")
+def tables():
+    runs = pd.concat(
+        [
+            run_cell(
+                "hallway", "hallway", n, 40, [0, 1], 4, "constant:0.7", 0.99, "dirichlet:1", checkpoints=2
+            )
+            for n in (1, 2)
+        ],
+        ignore_index=True,
+    )
+    grad = pd.concat([gradient_cell("hallway", "hallway", n, 2, 5, 0.1) for n in (1, 2)], ignore_index=True)
+    return runs, grad
+
+
+def test_summary_rows_match_the_runs(tables):
+    runs, grad = tables
+    assert set(runs["iteration"]) == {0, 2, 4}  # checkpoints every 2 iterations and the last
+    table = summarise(runs, grad)
+    assert len(table) == 2 and (table["n_runs"] == 2).all()
+    for _, row in table.iterrows():
+        last = runs[(runs["n_nodes"] == row["n_nodes"]) & (runs["iteration"] == 4)]
+        assert row["final_mean"] == pytest.approx(last["value"].mean(), rel=1e-12)
+        assert row["final_max"] == last["value"].max()
+        assert last.loc[last["value"].idxmax(), "seed"] == row["best_seed"]
+        assert row["gradient_best"] == grad[grad["n_nodes"] == row["n_nodes"]]["value"].max()
+    assert "gradient_best" in markdown(table, grad)
+    fig = plot_fsc(runs, grad, "hallway")
+    assert len(fig.axes) == 1 and len(fig.axes[0].lines) == 4  # 2 curves + 2 reference lines
+    assert np.all((grad["eta_rows_deterministic"] >= 0) & (grad["eta_rows_deterministic"] <= 1))
+
+
+def test_command_line_writes_outputs_and_rejects_bad_arguments(tmp_path, capsys, tables):
+    runs, grad = tables
+    runs.to_parquet(tmp_path / "r.parquet")
+    grad.to_csv(tmp_path / "g.csv", index=False)
+    args = ["report", "--runs", str(tmp_path / "r.parquet"), "--gradient", str(tmp_path / "g.csv")]
+    args += [
+        "--csv",
+        str(tmp_path / "fsc.csv"),
+        "--md",
+        str(tmp_path / "fsc.md"),
+        "--figure",
+        str(tmp_path / "f"),
+    ]
+    assert main(args) == 0
+    assert (tmp_path / "f_hallway.png").is_file() and len(pd.read_csv(tmp_path / "fsc.csv")) == 2
+    capsys.readouterr()
+    base = ["runs", "--env", "hallway", "--label", "h", "--nodes", "2", "--m", "10", "--seeds", "0-1"]
+    base += ["--iterations", "2", "--delta", "0.99", "--out", str(tmp_path / "x.parquet")]
+    for bad in (
+        ["--schedule", "constant:2", "--init", "uniform"],
+        ["--schedule", "constant:1", "--init", "nope"],
+    ):
+        assert main(base + bad) == 2
+        err = capsys.readouterr().err.strip()
+        assert err and "\n" not in err
+    assert main(["runs", "--env", "hallway", "--nodes", "0"]) == 2
+    assert not (tmp_path / "x.parquet").exists()
