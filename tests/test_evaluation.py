@@ -14,12 +14,16 @@ import numpy as np
 import pytest
 from conftest import random_model, random_policy
 
+from saem_repro.evaluation import exact as exact_module
 from saem_repro.evaluation.exact import (
     FiniteHorizonEvaluator,
     MemorylessEvaluator,
     PairEvaluator,
     PolicyError,
+    SparseMemorylessEvaluator,
     check_policy,
+    choose_solver,
+    envelope,
     expected_rewards,
     make_value_function,
     mdp_policy_q,
@@ -422,3 +426,114 @@ def test_discounted_evaluators_refuse_gamma_one_with_a_clear_message(call):
         DiscountError, match=r"^discount 1\.0: .* needs gamma < 1 .*--variant finite --horizon H"
     ):
         call(model)
+
+
+# -- sparse exact evaluation -------------------------------------------------------------------
+def _partly_shared_O(seed, S=12, A=3, n_obs=4):
+    """A random POMDP whose actions observe alike at some states only (the grouped case)."""
+    model = random_model(seed, S=S, A=A, n_obs=n_obs, gamma=0.95)
+    O = np.array(model.O)
+    shared = np.random.default_rng(seed).random(S) < 0.5
+    O[1:, shared] = O[0, shared]
+    return TabularModel(P=model.P, R=model.R, start=model.start, discount=model.discount, O=O)
+
+
+SPARSE_CASES = {
+    "mdp": lambda: random_model(30, S=9, A=3),
+    "O ignores the action": lambda: random_model(31, S=9, A=3, n_obs=4, action_dependent_O=False),
+    "O depends on the action": lambda: random_model(32, S=9, A=3, n_obs=4),
+    "O shared at some states": lambda: _partly_shared_O(33),
+    "chain": chain,
+}
+
+
+@pytest.mark.parametrize("case", SPARSE_CASES)
+@pytest.mark.parametrize("solver", ["direct", "iterative", "dense"])
+def test_sparse_solvers_agree_with_the_dense_solve(case, solver):
+    """Every solver of the sparse (grouped) system = the dense reference system to 1e-10
+    relative, values and W(s, u)."""
+    model = SPARSE_CASES[case]()
+    dense = MemorylessEvaluator(model, solver="dense")
+    sparse = MemorylessEvaluator(model, solver=solver)
+    assert dense.solver == "dense" and sparse.solver == solver
+    for k in range(3):
+        pi = random_policy(model, 200 + k)
+        v = dense.value(pi)
+        assert abs(sparse.value(pi) - v) <= 1e-10 * abs(v)
+        np.testing.assert_allclose(sparse.action_values(pi), dense.action_values(pi), rtol=1e-10, atol=0)
+
+
+def test_grouped_unknowns_merge_actions_that_observe_alike():
+    model = _partly_shared_O(34)
+    shared = np.all(model.O == model.O[:1], axis=(0, 2))
+    ev = SparseMemorylessEvaluator(list(model.P), list(model.O), model.r, model.start, model.discount)
+    assert ev.n_unknowns == shared.sum() + model.n_actions * (~shared).sum()
+    ignore = random_model(35, S=9, A=3, n_obs=4, action_dependent_O=False)
+    assert (
+        SparseMemorylessEvaluator(list(ignore.P), list(ignore.O), ignore.r, ignore.start, 0.9).n_unknowns == 9
+    )
+
+
+@pytest.mark.parametrize("name", ["Hallway.pomdp", "Hallway2.pomdp", "Tiger.pomdp"])
+def test_sparse_solvers_on_the_reference_files(name):
+    from conftest import shared_file
+
+    from saem_repro.models.pomdp_format import read_pomdp
+
+    model = read_pomdp(shared_file(name))
+    evs = [MemorylessEvaluator(model, solver=s) for s in ("dense", "direct", "iterative")]
+    assert evs[0].solver == MemorylessEvaluator(model).solver == "dense"  # auto keeps the paper's solve
+    for k in range(2):
+        pi = model.uniform_policy() if k == 0 else random_policy(model, k)
+        v = evs[0].value(pi)
+        for ev in evs[1:]:
+            assert abs(ev.value(pi) - v) <= 1e-10 * abs(v)
+
+
+def test_automatic_solver_choice_follows_size_and_structure():
+    import scipy.sparse
+
+    assert choose_solver(500, 10) == "dense"
+    assert choose_solver(1500, 300_000) == "dense"  # dense enough
+    n = 3000
+    band = scipy.sparse.diags([np.ones(n - 1), np.ones(n), np.ones(n - 1)], [-1, 0, 1], format="csr")
+    assert envelope(band) == n - 1 and choose_solver(n, band.nnz, band) == "direct"
+    rng = np.random.default_rng(0)
+    rows, cols = np.repeat(np.arange(n), 4), rng.integers(0, n, size=4 * n)
+    expander = scipy.sparse.csr_matrix((np.ones(4 * n), (rows, cols)), shape=(n, n)) + band
+    assert choose_solver(n, expander.nnz, expander) == "iterative"
+
+
+def test_iterative_solver_meets_its_residual_tolerance_on_a_large_random_pomdp():
+    """10^3 states, every action observing differently (4000 unknowns, auto -> GMRES):
+    the relative residual of the solved system is within the stated tolerance, and the
+    value agrees with an independent forward propagation sum_t gamma^t E[r_t]."""
+    import scipy.sparse
+
+    rng = np.random.default_rng(5)
+    S, A, N, k = 1000, 4, 30, 4
+
+    def rows(n_cols, width):
+        cols = np.stack([rng.choice(n_cols, size=width, replace=False) for _ in range(S)])
+        vals = rng.dirichlet(np.ones(width), size=S)
+        return scipy.sparse.csr_matrix(
+            (vals.ravel(), cols.ravel(), np.arange(0, S * width + 1, width)), (S, n_cols)
+        )
+
+    P, O = [rows(S, k) for _ in range(A)], [rows(N, 2) for _ in range(A)]
+    r, start, gamma = rng.uniform(size=(S, A)), np.full(S, 1 / S), 0.9
+    ev = SparseMemorylessEvaluator(P, O, r, start, gamma)
+    assert ev.solver == "iterative" and ev.n_unknowns == A * S
+    pi = rng.dirichlet(np.ones(A), size=N)
+    M = np.asarray(ev._O_flat @ pi)
+    system = ev._system.matrix(M.ravel())
+    b = np.einsum("ju,ju->j", M[ev._j_rep], r[ev._j_state])
+    x = exact_module._sparse_solve(system, b, "iterative")
+    assert np.linalg.norm(b - system @ x) <= 10 * exact_module.ITERATIVE_RTOL * np.linalg.norm(b)
+    # forward propagation of d_t(s, o) with the sparse P (no linear solve)
+    d, total = start[:, None] * (sum(O[1:], O[0]) / A).toarray(), 0.0
+    for t in range(400):  # gamma^400 / (1 - gamma) < 1e-17
+        q = d @ pi
+        total += gamma**t * np.sum(q * r)
+        d = sum(O[u].toarray() * (P[u].T @ q[:, u])[:, None] for u in range(A))
+    assert abs(ev.value(pi) - total) <= 1e-10 * abs(total)

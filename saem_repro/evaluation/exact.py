@@ -43,6 +43,8 @@ __all__ = [
     "make_value_function",
     "expected_rewards",
     "FiniteHorizonEvaluator",
+    "SparseMemorylessEvaluator",
+    "choose_solver",
     "finite_horizon_value",
 ]
 
@@ -105,6 +107,256 @@ def mdp_policy_q(model: TabularModel, policy, rewards=None) -> np.ndarray:
     return r + model.discount * np.einsum("ast,t->sa", model.P, V)
 
 
+# -- sparse linear systems -------------------------------------------------------------------
+
+#: Automatic solver choice for the evaluators' linear systems ``(I - gamma K) x = b`` with
+#: ``n`` unknowns and ``nnz`` nonzeros (see :func:`choose_solver`; measurements in
+#: benchmarks/README.md).
+DENSE_MAX_UNKNOWNS = 500
+DENSE_MIN_DENSITY = 0.1
+#: SuperLU is chosen when the envelope of the pattern after reverse Cuthill-McKee
+#: ordering is at most this many times its nonzeros (local structure: little fill).
+DIRECT_MAX_ENVELOPE_RATIO = 30.0
+#: GMRES stops when ``||b - A x||_2 <= ITERATIVE_RTOL ||b||_2``. Since
+#: ``||A^-1||_inf <= 1 / (1 - gamma)`` for ``A = I - gamma K`` with ``K`` stochastic, the
+#: relative error of ``x`` is below ``ITERATIVE_RTOL * sqrt(n) / (1 - gamma)`` in the worst
+#: case and far below it in practice (checked against SuperLU in the tests).
+ITERATIVE_RTOL = 1e-13
+SOLVERS = ("auto", "dense", "direct", "iterative")
+
+
+def envelope(pattern: scipy.sparse.spmatrix) -> int:
+    """Envelope ``sum_i (i - min{j : B_ij != 0})`` of ``B = pattern + pattern^T`` after
+    reverse Cuthill-McKee ordering: an upper bound on the fill of an LU factorisation in
+    that ordering, computed in O(nnz)."""
+    from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+    B = abs(scipy.sparse.csr_matrix(pattern))
+    B = (B + B.T).tocsr()
+    perm = reverse_cuthill_mckee(B, symmetric_mode=True)
+    B = B[perm][:, perm].tocsr()
+    n = B.shape[0]
+    rows = np.repeat(np.arange(n), np.diff(B.indptr))
+    low = np.arange(n)
+    np.minimum.at(low, rows, B.indices)
+    return int(np.sum(np.arange(n) - low))
+
+
+def choose_solver(n: int, nnz: int, pattern: scipy.sparse.spmatrix | None = None) -> str:
+    """``"dense"``, ``"direct"`` or ``"iterative"`` for a system of ``n`` unknowns.
+
+    Dense LAPACK for at most :data:`DENSE_MAX_UNKNOWNS` unknowns, or up to four times that
+    when at least :data:`DENSE_MIN_DENSITY` of the entries are nonzero (a few ms; the
+    paper's problems keep their dense results bit for bit). Otherwise the sparsity
+    ``pattern`` decides, since the cost of a sparse LU is its fill: SuperLU when the RCM
+    :func:`envelope` is at most :data:`DIRECT_MAX_ENVELOPE_RATIO` times ``nnz`` (local
+    structure such as grid worlds: TagAvoid's ratio is 10, its LU 15 ms), GMRES for
+    expander-like random structure (ratio ~100, where SuperLU's fill makes a 4000-unknown
+    solve take 10 s while GMRES converges in ~30 iterations). The choice depends only on
+    the model, never on timings, so results are a pure function of the inputs.
+    """
+    if n <= DENSE_MAX_UNKNOWNS or (nnz >= DENSE_MIN_DENSITY * n * n and n <= 4 * DENSE_MAX_UNKNOWNS):
+        return "dense"
+    if pattern is None:
+        return "direct"
+    return "direct" if envelope(pattern) <= DIRECT_MAX_ENVELOPE_RATIO * pattern.nnz else "iterative"
+
+
+class _WeightedSparse:
+    """``I - gamma K(w)`` with ``K = sum_e coef_e w[widx_e] e_{row_e} e_{col_e}^T`` in CSR.
+
+    The sparsity pattern (with the diagonal) is fixed by the model; only the weights
+    ``w`` (policy-dependent: ``pi_S`` or ``M`` below) change, so each policy costs one
+    gather, one multiply and one ``bincount`` over the nonzeros -- no sorting.
+    """
+
+    def __init__(self, n: int, rows, cols, coef, widx, gamma: float) -> None:
+        rows = np.concatenate([np.asarray(rows, np.int64), np.arange(n)])
+        cols = np.concatenate([np.asarray(cols, np.int64), np.arange(n)])
+        coef = np.concatenate([np.asarray(coef, np.float64), np.zeros(n)])
+        widx = np.concatenate([np.asarray(widx, np.int64), np.zeros(n, np.int64)])
+        key = rows * n + cols
+        order = np.argsort(key, kind="stable")
+        key = key[order]
+        first = np.ones(key.size, dtype=bool)
+        first[1:] = key[1:] != key[:-1]
+        self._group = np.cumsum(first) - 1
+        ukey = key[first]
+        self._indices = (ukey % n).astype(np.int32)
+        self._indptr = np.searchsorted(ukey // n, np.arange(n + 1)).astype(np.int32)
+        self._diag = np.searchsorted(ukey, np.arange(n) * (n + 1))
+        self._coef = -gamma * coef[order]
+        self._widx = widx[order]
+        self.n, self.nnz = n, int(ukey.size)
+
+    def matrix(self, w: np.ndarray) -> scipy.sparse.csr_matrix:
+        data = np.bincount(self._group, weights=self._coef * w[self._widx], minlength=self.nnz)
+        data[self._diag] += 1.0
+        return scipy.sparse.csr_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
+
+
+def _sparse_solve(
+    A: scipy.sparse.csr_matrix, b: np.ndarray, solver: str, fallback: bool = False
+) -> np.ndarray:
+    """Solve ``A x = b`` by SuperLU (``"direct"``) or Jacobi-preconditioned GMRES; with
+    ``fallback``, a GMRES run that misses the tolerance is replaced by SuperLU."""
+    if solver == "direct":
+        return scipy.sparse.linalg.splu(A.tocsc(), permc_spec="COLAMD").solve(b)
+    inv_diag = 1.0 / A.diagonal()
+    prec = scipy.sparse.linalg.LinearOperator(A.shape, matvec=lambda v: inv_diag * v, dtype=np.float64)
+    x, info = scipy.sparse.linalg.gmres(A, b, rtol=ITERATIVE_RTOL, atol=0.0, restart=60, maxiter=200, M=prec)
+    bnorm = float(np.linalg.norm(b))
+    res = float(np.linalg.norm(b - A @ x))
+    if info != 0 or res > 10 * ITERATIVE_RTOL * max(bnorm, 1e-300):
+        if fallback:
+            return _sparse_solve(A, b, "direct")
+        raise RuntimeError(
+            f"GMRES did not reach the residual tolerance {ITERATIVE_RTOL:g} "
+            f"(relative residual {res / max(bnorm, 1e-300):.3g}, info={info}); use solver='direct'"
+        )
+    return x
+
+
+class SparseMemorylessEvaluator:
+    """:class:`MemorylessEvaluator`'s value on ``scipy.sparse`` arrays, with the smallest
+    exact system.
+
+    The same exact value (eq. 1) of a memoryless policy, for models given as sparse
+    arrays -- so models too large for :class:`TabularModel`'s dense ``(A, S, S)`` arrays
+    (10^5 states) can be evaluated. The unknowns are the arrival values
+    ``X(u,s) = sum_o O[u,s,o] V(s,o)`` (see :class:`MemorylessEvaluator`), which depend on
+    ``u`` only through the row ``O[u,s,:]``: actions with the same observation row at ``s``
+    share one unknown ``X(s,k)``, ``k = kappa(u,s)`` indexing the distinct rows at ``s``.
+    With ``M_k(s,u') = sum_o O_k[s,o] pi(u'|o)``,
+
+        X(s,k) - gamma sum_{u',s''} M_k(s,u') P[u'][s,s''] X(s'', kappa(u',s''))
+            = sum_{u'} M_k(s,u') r[s,u'],
+
+    ``sum_s #rows(s)`` unknowns: ``S`` when O ignores the action (Hallway), ``A S`` when
+    every action observes differently, 899 instead of 4350 for TagAvoid, whose actions
+    differ at 29 states. For an MDP (``O is None``) the unknowns are ``V(s)`` and the
+    weights ``pi(u'|s)``. Then ``W[s,u] = r[s,u] + gamma (P[u] X(., kappa(u, .)))[s]`` and
+    ``V = sum_s start(s) sum_u (Z0 pi)(s,u) W(s,u)``.
+
+    Parameters
+    ----------
+    P : sequence of A sparse (S, S) matrices
+        ``P[u][s, s']``.
+    O : sequence of A sparse or dense (S, N) matrices, or None
+        ``O[u][s', o]``; ``None`` for an MDP (the policy then sees the state).
+    r : array (S, A)
+        Expected immediate reward ``r[s, u]``.
+    start : array (S,)
+    gamma : float
+        Discount in [0, 1).
+    solver : {"auto", "dense", "direct", "iterative"}
+        ``"auto"`` applies :func:`choose_solver` to the system's size and nonzeros.
+    """
+
+    def __init__(self, P, O, r, start, gamma: float, solver: str = "auto") -> None:
+        if solver not in SOLVERS:
+            raise ValueError(f"solver: expected one of {', '.join(SOLVERS)}, got {solver!r}")
+        if not 0.0 <= gamma < 1.0:
+            raise ValueError(f"gamma: the infinite-horizon evaluator needs 0 <= gamma < 1, got {gamma!r}")
+        self._P = [scipy.sparse.csr_matrix(p, dtype=np.float64) for p in P]
+        A = len(self._P)
+        S = self._P[0].shape[0]
+        self._r = np.asarray(r, dtype=np.float64)
+        self._start = np.asarray(start, dtype=np.float64)
+        self.gamma = float(gamma)
+        self.n_states, self.n_actions = S, A
+        if O is None:
+            self.n_inputs = S
+            group = np.zeros((A, S), dtype=np.int64)  # one unknown V(s) per state
+            rep = None
+        else:
+            O = [scipy.sparse.csr_matrix(o, dtype=np.float64) for o in O]
+            self.n_inputs = O[0].shape[1]
+            self._Z0 = sum(O[1:], O[0]) / A  # the first observation: O averaged over actions
+            self._O_flat = scipy.sparse.vstack(O, format="csr")  # rows (u, s)
+            # kappa(u, s): the first action u' <= u whose observation row at s equals O[u][s].
+            group = np.zeros((A, S), dtype=np.int64)
+            first = np.zeros((A, S), dtype=np.int64)  # representative action of (u, s)
+            n_rows = np.ones(S, dtype=np.int64)
+            for u in range(1, A):
+                found = np.zeros(S, dtype=bool)
+                for u2 in range(u):
+                    same = ~found & (first[u2] == u2) & (np.diff((O[u] != O[u2]).tocsr().indptr) == 0)
+                    group[u, same] = group[u2, same]
+                    first[u, same] = u2
+                    found |= same
+                group[u, ~found] = n_rows[~found]
+                first[u, ~found] = u
+                n_rows[~found] += 1
+            rep = first
+        n_rows = group.max(axis=0) + 1
+        base = np.concatenate(([0], np.cumsum(n_rows)[:-1]))
+        self._col = base[None, :] + group  # unknown index of X(u, s), shape (A, S)
+        n = int(n_rows.sum())
+        # Unknown j = (s, k): its state and the row of M (or pi) that weights it.
+        j_state = np.repeat(np.arange(S), n_rows)
+        j_rep = np.zeros(n, dtype=np.int64)
+        if rep is None:
+            j_rep[:] = j_state  # weights pi[s, u']
+        else:
+            for u in range(A):
+                own = rep[u] == u
+                j_rep[self._col[u, own]] = u * S + np.flatnonzero(own)  # weights M[(u, s), u']
+        self._j_state, self._j_rep = j_state, j_rep
+        rows, cols, coef, widx = [], [], [], []
+        for u2, c in enumerate(p.tocoo() for p in self._P):
+            # every unknown (s, k) at the source state s of an entry P[u2][s, s'']
+            k_count = n_rows[c.row]
+            e = np.repeat(np.arange(c.nnz), k_count)
+            j = np.repeat(base[c.row], k_count) + (
+                np.arange(e.size) - np.repeat(np.cumsum(k_count) - k_count, k_count)
+            )
+            rows.append(j)
+            cols.append(self._col[u2, c.col[e]])
+            coef.append(c.data[e])
+            widx.append(j_rep[j] * A + u2)
+        rows, cols, coef, widx = (np.concatenate(x) for x in (rows, cols, coef, widx))
+        self.n_unknowns = n
+        self.solver = solver
+        self._auto = solver == "auto"
+        if solver == "auto" and choose_solver(n, int(coef.size)) == "dense":
+            self.solver = "dense"
+        if self.solver == "dense":
+            self._dense = (rows * n + cols, coef, widx)
+            return
+        self._system = _WeightedSparse(n, rows, cols, coef, widx, self.gamma)
+        if solver == "auto":
+            pattern = self._system.matrix(np.ones(int(widx.max()) + 1))
+            self.solver = choose_solver(n, int(coef.size), pattern)
+
+    def _solve(self, w: np.ndarray, b: np.ndarray) -> np.ndarray:
+        if self.solver == "dense":
+            flat, coef, widx = self._dense
+            n = self.n_unknowns
+            A = np.bincount(flat, weights=-self.gamma * coef * w.ravel()[widx], minlength=n * n).reshape(n, n)
+            A[np.diag_indices_from(A)] += 1.0
+            return scipy.linalg.solve(A, b, check_finite=False)
+        return _sparse_solve(self._system.matrix(w.ravel()), b, self.solver, fallback=self._auto)
+
+    def action_values(self, pi: np.ndarray) -> np.ndarray:
+        """``W[s, u]`` (S, A) for a checked policy table ``pi`` (n_inputs, A)."""
+        r, gamma = self._r, self.gamma
+        if hasattr(self, "_O_flat"):
+            M = np.asarray(self._O_flat @ pi)  # M[(u, s), u'], rows indexed by j_rep
+        else:
+            M = pi
+        b = np.einsum("ju,ju->j", M[self._j_rep], r[self._j_state])
+        x = self._solve(M, b)
+        return r + gamma * np.stack([self._P[u] @ x[self._col[u]] for u in range(self.n_actions)], axis=1)
+
+    def value(self, policy) -> float:
+        """``V(pi)`` for a policy table (n_inputs, A), checked here."""
+        pi = check_policy(policy, self.n_inputs, self.n_actions, input_kind="input")
+        W = self.action_values(pi)
+        pi0 = np.asarray(self._Z0 @ pi) if hasattr(self, "_O_flat") else pi
+        return float(self._start @ np.einsum("su,su->s", pi0, W))
+
+
 # -- memoryless (finite-state-controller) evaluation ----------------------------------------
 
 
@@ -130,13 +382,19 @@ class MemorylessEvaluator:
     P[u,s,s'] X(u,s')`` and ``V(s,o) = sum_u pi(u|o) W(s,u)`` in closed form.
 
     The policy-independent arrays are prepared once, so evaluating many policies along a
-    learning curve costs one small dense solve each. For an MDP model the policy is
-    state-conditioned and this is plain MDP policy evaluation.
+    learning curve costs one solve each. ``solver="auto"`` picks it by the system's size
+    and density (:func:`choose_solver`): a dense LAPACK solve for small systems (the
+    paper's problems), SuperLU on ``scipy.sparse`` arrays (:class:`SparseMemorylessEvaluator`)
+    for larger sparse ones with local structure, Jacobi-preconditioned GMRES to a relative
+    residual of :data:`ITERATIVE_RTOL` for expander-like ones. For an MDP model
+    the policy is state-conditioned and this is plain MDP policy evaluation.
     """
 
-    def __init__(self, model: TabularModel, rewards=None, reduction: str = "auto"):
+    def __init__(self, model: TabularModel, rewards=None, reduction: str = "auto", solver: str = "auto"):
         if reduction not in ("auto", "state", "state_action"):
             raise ValueError(f"reduction: expected 'auto', 'state' or 'state_action', got {reduction!r}")
+        if solver not in SOLVERS:
+            raise ValueError(f"solver: expected one of {', '.join(SOLVERS)}, got {solver!r}")
         require_discounted(model, "the infinite-horizon memoryless evaluator")
         self.model = model
         self.gamma = model.discount
@@ -154,13 +412,31 @@ class MemorylessEvaluator:
             self.reduction = "state" if _action_independent_O(model) else "state_action"
         else:
             self.reduction = reduction
-        self._eye_S = np.eye(S)
+        nnz_P = int(np.count_nonzero(model.P))
+        n, nnz = (A * S, A * nnz_P) if self.reduction == "state_action" else (S, nnz_P)
+        self.solver = choose_solver(n, nnz) if solver == "auto" else solver
         if self.reduction == "state":
             self._O0 = np.array(model.O[0])  # (S, Obs)
         elif self.reduction == "state_action":
+            self._Z0 = np.array(model.initial_observation)
+        self._sparse = None
+        if self.solver != "dense":
+            # Same equations on scipy.sparse arrays, with actions that observe alike merged;
+            # no dense (n, n) array.
+            self._sparse = SparseMemorylessEvaluator(
+                list(model.P),
+                None if model.O is None else list(model.O),
+                self._r,
+                self._start,
+                self.gamma,
+                solver=solver,
+            )
+            self.solver = self._sparse.solver
+            return
+        self._eye_S = np.eye(S)
+        if self.reduction == "state_action":
             self._O_flat = np.array(model.O).reshape(A * S, model.n_observations)
             self._Pt = np.ascontiguousarray(self._P.transpose(1, 0, 2))  # (S, A', S'')
-            self._Z0 = np.array(model.initial_observation)
             self._eye_AS = np.eye(A * S)
 
     def _check(self, policy) -> np.ndarray:
@@ -168,6 +444,8 @@ class MemorylessEvaluator:
 
     def _solve_W(self, pi: np.ndarray) -> np.ndarray:
         """``W(s,u)``: value of taking ``u`` in ``s`` (before the next observation)."""
+        if self._sparse is not None:
+            return self._sparse.action_values(pi)
         S, A = self.model.n_states, self.model.n_actions
         gamma, P, r = self.gamma, self._P, self._r
         if self.reduction in ("mdp", "state"):
