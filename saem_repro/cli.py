@@ -157,6 +157,13 @@ def _build_parser() -> _Parser:
         "--q0", type=_real_type("--q0", low=0.0), default=0.0, help="initial constant table Q_0 (>= 0)"
     )
     run.add_argument(
+        "--eval-every",
+        type=_int_type("--eval-every", 1),
+        default=1,
+        metavar="K",
+        help="exactly evaluate every K-th iterate only (the last one always) (default: 1)",
+    )
+    run.add_argument(
         "--nodes",
         type=_int_type("--nodes", 1, MAX_NODES),
         default=None,
@@ -336,6 +343,7 @@ def _learner_options(args, learner, delta: float) -> dict:
         "q0": (args.q0, 0.0),
         "nodes": (args.nodes, None),
         "init": (args.init, None),
+        "eval_every": (args.eval_every, 1),
     }
     for key, (value, default) in common.items():
         if key in learner.options:

@@ -119,7 +119,10 @@ BAD = [
     (["evaluate", "--env", "chain", "--policy", "rows.csv"], "sums to 1.4"),
     (["evaluate", "--env", "g1.pomdp", "--policy", "g1.csv"], "needs gamma < 1"),
     (["run", "--env", "g1.pomdp", "--m", "5"], "--variant finite --horizon H"),
-    (["run", "--env", "hallway", "--m", "5", "--variant", "terminal", "--delta", "0.99"], "does not use delta"),
+    (
+        ["run", "--env", "hallway", "--m", "5", "--variant", "terminal", "--delta", "0.99"],
+        "does not use delta",
+    ),
     (["run", "--env", "hallway", "--m", "5", "--init", "uniform"], "--init needs --nodes"),
     (["run", "--env", "hallway", "--m", "5", "--nodes", "2", "--init", "dirichlet:-1"], "--init"),
     (["run", "--env", "hallway", "--m", "5", "--nodes", "0"], "--nodes"),
@@ -274,3 +277,14 @@ def test_undiscounted_file_refused_by_infinite_variant_and_run_by_finite(tmp_pat
     table = pd.read_csv(out)
     # Costs 1 and 2 per step over H + 1 = 5 steps: the finite-horizon value lies in [-10, -5].
     assert table["value"].between(-10, -5).all() and (table["gamma"] == 1.0).all()
+
+
+def test_eval_every_option(tmp_path, capsys):
+    out = tmp_path / "run.csv"
+    args = ["run", "--env", "chain", "--m", "5", "--iterations", "5", "--no-progress", "--out", str(out)]
+    assert main([*args, "--eval-every", "2"]) == 0
+    assert pd.read_csv(out)["iteration"].tolist() == [0, 2, 4, 5]
+    out.unlink()
+    assert main([*args, "--eval-every", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--eval-every" in err and not out.exists()

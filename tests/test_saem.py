@@ -121,3 +121,15 @@ def test_undiscounted_model_needs_the_finite_variant():
     result = run_saem(model, 200, 3, 0, variant="finite", horizon=5, keep_policies=True)
     exact = [FiniteHorizonEvaluator(model, 5).value(p) for p in result.policies]
     np.testing.assert_allclose(result.table["value"], exact, rtol=1e-12)
+
+
+def test_eval_every_keeps_the_learning_and_evaluates_the_last_iterate():
+    model = chain()
+    full = run_saem(model, 20, 7, 3).table
+    sparse = run_saem(model, 20, 7, 3, eval_every=3).table
+    assert sparse["iteration"].tolist() == [0, 3, 6, 7]
+    cols = ["iteration", "value", "env_steps", "alpha"]
+    kept = full[full["iteration"].isin([0, 3, 6, 7])]
+    assert sparse[cols].reset_index(drop=True).equals(kept[cols].reset_index(drop=True))
+    with pytest.raises(ValueError, match="eval_every"):
+        run_saem(model, 20, 2, 3, eval_every=0)

@@ -155,14 +155,18 @@ def run_saem(
     env_name: str | None = None,
     keep_policies: bool = False,
     progress: Callable[[int], None] | None = None,
+    eval_every: int = 1,
 ) -> SaemResult:
     """Run SAEM (Section 5.2) from the uniform policy for ``iterations`` iterations.
 
     ``q0`` is the constant initial table ``Q_0``; with ``alpha_1 = 1`` it has no effect.
     The run is a pure function of its arguments: iteration ``k`` draws its trajectories
-    from the stream ``iteration_key(seed, k)``.
+    from the stream ``iteration_key(seed, k)``. ``eval_every = K`` evaluates (and gives a
+    row of ``table`` to) only the iterates ``k`` with ``k % K == 0`` and the last one; the
+    learning itself is unchanged, so those rows equal the rows of a ``K = 1`` run.
     """
     iterations = check_int("iterations", iterations, low=0)
+    eval_every = check_int("eval_every", eval_every, low=1)
     q0 = check_real("q0", q0, low=0.0)  # Q is a weighted count
     steps = parse_schedule(schedule)
     sampler = SaemSampler(model, variant=variant, delta=delta, horizon=horizon)
@@ -179,7 +183,8 @@ def run_saem(
     history = [policy.copy()] if keep_policies else None
 
     def record(k: int, alpha: float) -> None:
-        rows.append((k, value_of(policy), env_steps, learn_time, alpha))
+        if k % eval_every == 0 or k == iterations:
+            rows.append((k, value_of(policy), env_steps, learn_time, alpha))
 
     record(0, np.nan)
     for k in range(1, iterations + 1):
@@ -229,5 +234,5 @@ LEARNER = FunctionLearner(
     name="saem",
     description="SAEM for memoryless policies (Section 5.2, eqs. 38-40)",
     fn=_run,
-    options=("schedule", "delta", "variant", "horizon", "q0", "env_name", "keep_policies"),
+    options=("schedule", "delta", "variant", "horizon", "q0", "env_name", "keep_policies", "eval_every"),
 )
