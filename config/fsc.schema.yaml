@@ -31,6 +31,14 @@ properties:
       restarts: {type: integer, minimum: 1}
       steps: {type: integer, minimum: 1}
       lr: {type: number, exclusiveMinimum: 0}
+      by_nodes:
+        type: object
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          properties:
+            restarts: {type: integer, minimum: 1}
+            steps: {type: integer, minimum: 1}
   extra:
     type: array
     items:

@@ -13,13 +13,15 @@ envs:
     # m: iterations, the same expected number of env steps (2e7) per run
     iterations: {100: 2000, 1000: 200, 10000: 20}
   hallway2:
-    source: ../shared/data/Hallway2.pomdp   # skipped (with a message) when absent
+    source: "{shared}/Hallway2.pomdp"   # reference data (SAEM_REPRO_SHARED_DATA); skipped when absent
     nodes: [1, 4, 8]
     iterations: {1000: 200}
-gradient:
+gradient:             # exact-gradient reference (Adam on softmax logits)
   restarts: 4
   steps: 2000
   lr: 0.1
+  by_nodes:           # one step costs about 1 ms at N = 2, 4 ms at N = 8, 37 ms at N = 16
+    16: {restarts: 2, steps: 1500}
 extra:                # further cells: symmetry-breaking ablation, long runs
   - {env: hallway, nodes: [4], m: 1000, iterations: 200, seeds: 5,
      inits: ["uniform", "dirichlet:0.3", "dirichlet-all:1", "split:1"]}

@@ -13,11 +13,14 @@ FSC_SCHEDULE = FSC.get("schedule") or config["saem"]["schedule"]
 
 
 def _fsc_envs():
-    """Envs whose model is available: built-in names, or files that exist."""
+    """Envs whose model is available: built-in names, or files that exist. ``{shared}`` in a
+    source is the reference-data folder (SAEM_REPRO_SHARED_DATA, default ../shared/data)."""
     from saem_repro.models import ENV_NAMES
 
+    shared = os.environ.get("SAEM_REPRO_SHARED_DATA", os.path.join("..", "shared", "data"))
     out = {}
     for name, spec in FSC["envs"].items():
+        spec = dict(spec, source=spec["source"].replace("{shared}", shared))
         if spec["source"] in ENV_NAMES or os.path.isfile(spec["source"]):
             out[name] = spec
         else:
@@ -104,6 +107,12 @@ rule fsc_runs:
         " --out {output} > {log} 2>&1"
 
 
+def _fsc_gradient_setting(w, key):
+    """gradient.<key>, or gradient.by_nodes.<N>.<key> when given (large N costs more per step)."""
+    by = FSC["gradient"].get("by_nodes", {}).get(int(w.n), {})
+    return by.get(key, FSC["gradient"][key])
+
+
 rule fsc_gradient:
     """Exact-gradient ascent (model-based reference line) for one (env, N)."""
     output:
@@ -117,8 +126,8 @@ rule fsc_gradient:
     params:
         python=PYTHON,
         source=lambda w: FSC_ENVS[w.fenv]["source"],
-        restarts=FSC["gradient"]["restarts"],
-        steps=FSC["gradient"]["steps"],
+        restarts=lambda w: _fsc_gradient_setting(w, "restarts"),
+        steps=lambda w: _fsc_gradient_setting(w, "steps"),
         lr=FSC["gradient"]["lr"],
     threads: 1
     shell:
