@@ -97,10 +97,10 @@ def test_one_node_statistic_is_the_memoryless_statistic_bit_for_bit(variant, kw)
     assert a.S.tobytes() == b.action[0].tobytes() and a.env_steps == b.env_steps
 
 
-@pytest.mark.parametrize("schedule", ["constant:1", "power:0.7"])
-def test_one_node_run_is_the_memoryless_run_bit_for_bit(schedule):
-    a = run_saem(HALLWAY, 60, 12, 4, schedule=schedule, delta=0.99)
-    b = run_saem_fsc(HALLWAY, 1, 60, 12, 4, schedule=schedule, delta=0.99)
+@pytest.mark.parametrize("schedule,every", [("constant:1", 1), ("power:0.7", 5)])
+def test_one_node_run_is_the_memoryless_run_bit_for_bit(schedule, every):
+    a = run_saem(HALLWAY, 60, 12, 4, schedule=schedule, delta=0.99, eval_every=every)
+    b = run_saem_fsc(HALLWAY, 1, 60, 12, 4, schedule=schedule, delta=0.99, eval_every=every)
     cols = list(a.table.columns.drop("wall_time_s"))
     assert a.table[cols].equals(b.table[cols])
     assert a.policy.tobytes() == b.controller.action[0].tobytes()
@@ -147,6 +147,8 @@ def test_initialisations_and_bad_input():
             parse_init(bad)
     with pytest.raises(ControllerError, match="n_nodes"):
         run_saem_fsc(HALLWAY, 0, 10, 1, 0)
+    with pytest.raises(ValueError, match="finite"):
+        run_saem_fsc(HALLWAY, 2, 10, 1, 0, variant="finite", horizon=5)
     with pytest.raises(ControllerError, match="inputs"):
         FscSampler(HALLWAY).fsc_statistic(FiniteStateController.uniform(2, 5, 5), 10, 0)
 

@@ -82,9 +82,9 @@ def run_cell(
             delta=delta,
             init=init,
             env_name=label,
-            evaluate_every=every,
+            eval_every=every,
         )
-        t = res.table.dropna(subset=["value"]).copy()
+        t = res.table.copy()
         # How deterministic the final laws are: what freezes pi ∝ Q (paper_notes.md).
         c = res.controller
         t["pi_rows_deterministic"] = float(np.mean(c.action.max(axis=-1) > 0.99))

@@ -48,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from saem_repro.evaluation.exact import make_value_function
+from saem_repro.evaluation.exact import FiniteHorizonEvaluator, make_value_function
 from saem_repro.evaluation.fsc import FscEvaluator
 from saem_repro.learners.base import FunctionLearner, LearningResult
 from saem_repro.learners.saem import DEFAULT_SCHEDULE, parse_schedule, policy_from_q, saem_update_q
@@ -191,15 +191,17 @@ def run_saem_fsc(
     q0: float = 0.0,
     init: str = "uniform",
     env_name: str | None = None,
-    evaluate_every: int = 1,
+    eval_every: int = 1,
     progress: Callable[[int], None] | None = None,
 ) -> SaemFscResult:
     """Run SAEM for an ``n_nodes``-node controller (module docstring).
 
     Iteration ``k`` samples from ``iteration_key(seed, k)``, as the memoryless learner.
-    ``evaluate_every`` evaluates every that many iterations (and the last one) exactly; the
-    other rows have ``value`` NaN (exact evaluation is not part of the algorithm, and at
-    large ``N`` costs more than a small-``m`` iteration).
+    ``eval_every = K`` evaluates (and gives a row to) only the iterates with ``k % K == 0``
+    and the last one, as :func:`saem_repro.learners.saem.run_saem` (exact evaluation is not
+    part of the algorithm, and at large ``N`` costs more than a small-``m`` iteration).
+    Values are discounted values (eq. 1); the finite variant's own objective (eq. 32) is
+    evaluated for ``N = 1`` only, so ``variant="finite"`` with ``N > 1`` is refused.
     """
     if isinstance(n_nodes, bool) or not isinstance(n_nodes, (int, np.integer)) or n_nodes <= 0:
         raise ControllerError(f"n_nodes: expected a positive integer, got {n_nodes!r}")
@@ -207,12 +209,19 @@ def run_saem_fsc(
         raise ValueError(f"iterations: must be >= 0, got {iterations}")
     if q0 < 0:
         raise ValueError(f"q0: must be >= 0 (Q is a weighted count), got {q0}")
-    if evaluate_every <= 0:
-        raise ValueError(f"evaluate_every: must be > 0, got {evaluate_every}")
+    if eval_every <= 0:
+        raise ValueError(f"eval_every: must be > 0, got {eval_every}")
     n_nodes = int(n_nodes)
     steps = parse_schedule(schedule)
     sampler = FscSampler(model, variant=variant, delta=delta, horizon=horizon)
-    if n_nodes == 1:
+    if sampler.variant == "finite" and (n_nodes > 1 or parse_init(init)[0] == "split"):
+        raise ValueError("variant 'finite': the FSC evaluator computes discounted values; use N = 1")
+    if sampler.variant == "finite":
+        memoryless = FiniteHorizonEvaluator(model, sampler.horizon).value
+
+        def value_of(f):
+            return memoryless(f.action[0])
+    elif n_nodes == 1:
         memoryless = make_value_function(model)
 
         def value_of(f):
@@ -241,10 +250,8 @@ def run_saem_fsc(
     learn_time = 0.0
 
     def record(k: int, alpha: float) -> None:
-        evaluate = k % evaluate_every == 0 or k == iterations
-        rows.append(
-            (k, current_value(fsc) if evaluate else np.nan, env_steps, learn_time, alpha, fsc.n_nodes)
-        )
+        if k % eval_every == 0 or k == iterations:
+            rows.append((k, current_value(fsc), env_steps, learn_time, alpha, fsc.n_nodes))
 
     record(0, np.nan)
     for k in range(1, iterations + 1):
@@ -300,5 +307,5 @@ LEARNER = FunctionLearner(
     name="saem-fsc",
     description="SAEM for N-node finite-state controllers (footnote 2)",
     fn=_run,
-    options=("nodes", "init", "schedule", "delta", "variant", "horizon", "q0", "env_name", "evaluate_every"),
+    options=("nodes", "init", "schedule", "delta", "variant", "horizon", "q0", "env_name", "eval_every"),
 )
