@@ -1,8 +1,6 @@
 # Replication workflow for Vlassis & Toussaint (2009). Run: snakemake --cores 2
 # Layout follows the Snakemake workflow catalog: config/ (with a schema), workflow/rules,
 # workflow/scripts. All outputs are written atomically by the package's code.
-import sys
-
 from snakemake.utils import min_version, validate
 
 min_version("8.0")
@@ -17,7 +15,9 @@ check_schema(config, "config/schema.yaml")  # one-line message naming the key
 validate(config, "config/schema.yaml")  # the same schema; also fills in its defaults
 check_config(config)
 
-PYTHON = sys.executable
+# Shell rules call `python -m saem_repro`, the `python` on the rule's PATH: the rule's conda
+# env under --sdm conda, otherwise the active environment (where the README installs the
+# package). No fixed interpreter path, so the declared environment is never bypassed.
 
 
 include: "workflow/rules/common.smk"

@@ -3,9 +3,9 @@
 Usage (from the repository root)::
 
     # from a real runs table written by the workflow (csv or parquet), e.g. the quick config
-    /work/venv/bin/python tests/make_reference_data.py --runs results/runs.parquet
+    python tests/make_reference_data.py --runs results/runs.parquet
     # PLACEHOLDER: synthesise a realistic-looking table with numpy (no SAEM involved)
-    /work/venv/bin/python tests/make_reference_data.py --placeholder
+    python tests/make_reference_data.py --placeholder
 
 then regenerate the baselines (see the docstring of ``tests/test_figures.py``).
 

@@ -12,14 +12,14 @@ Two kinds of tests live here.
 
 Running::
 
-    /work/venv/bin/pytest --mpl tests/test_figures.py      # compare with the baselines
-    /work/venv/bin/pytest tests/test_figures.py            # draw only, no comparison
+    pytest --mpl tests/test_figures.py      # compare with the baselines
+    pytest tests/test_figures.py            # draw only, no comparison
 
 Regenerating the baselines (after an intended change of a figure or of the reference
 data; inspect the new PNGs before committing them)::
 
-    /work/venv/bin/python tests/make_reference_data.py --runs RUNS.parquet  # or --placeholder
-    /work/venv/bin/pytest tests/test_figures.py --mpl-generate-path=tests/baseline
+    python tests/make_reference_data.py --runs RUNS.parquet  # or --placeholder
+    pytest tests/test_figures.py --mpl-generate-path=tests/baseline
 
 Tolerance. pytest-mpl fails a test when the RMS of the pixel difference (0..255 grey
 levels, over all pixels and channels) exceeds ``TOLERANCE = 2``. Measured on Fig. 1

@@ -10,7 +10,6 @@ rule schedule_sweep:
         csv="results/schedule_sweep.csv",
         md="results/schedule_sweep.md",
     params:
-        python=PYTHON,
         out=lambda w, output: output.csv.removesuffix(".csv"),
     log:
         "logs/schedule_sweep.log",
@@ -19,5 +18,5 @@ rule schedule_sweep:
         mem_mb=2000,
         runtime=60,
     shell:
-        "NUMBA_NUM_THREADS={threads} {params.python} workflow/scripts/schedule_sweep.py"
+        "NUMBA_NUM_THREADS={threads} python workflow/scripts/schedule_sweep.py"
         " --out {params.out} > {log} 2>&1"

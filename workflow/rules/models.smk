@@ -7,8 +7,6 @@ rule hallway_model:
         "../envs/saem-repro.yaml"
     output:
         "data/hallway.pomdp",
-    params:
-        python=PYTHON,
     log:
         "logs/hallway_model.log",
     threads: 1
@@ -16,7 +14,7 @@ rule hallway_model:
         mem_mb=500,
         runtime=5,
     shell:
-        "{params.python} -m saem_repro hallway-model --out {output} > {log} 2>&1"
+        "python -m saem_repro hallway-model --out {output} > {log} 2>&1"
 
 
 rule warm_jit:
@@ -25,8 +23,6 @@ rule warm_jit:
         "../envs/saem-repro.yaml"
     output:
         "results/jit/compile.tsv",
-    params:
-        python=PYTHON,
     log:
         "logs/warm_jit.log",
     threads: 1
@@ -34,4 +30,4 @@ rule warm_jit:
         mem_mb=1000,
         runtime=10,
     shell:
-        "{params.python} -m saem_repro warm-jit --out {output} > {log} 2>&1"
+        "python -m saem_repro warm-jit --out {output} > {log} 2>&1"

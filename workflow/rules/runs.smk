@@ -16,7 +16,6 @@ rule run:
     benchmark:
         "logs/benchmarks/runs/{env}/m{m}/seed{seed}.tsv"
     params:
-        python=PYTHON,
         source=lambda w: env_source(w.env),
         delta=lambda w: env_delta(w.env),
         iterations=lambda w: config["envs"][w.env]["iterations"],
@@ -31,7 +30,7 @@ rule run:
         mem_mb=config.get("resources", {}).get("run_mem_mb", 1000),
         runtime=config.get("resources", {}).get("run_runtime_min", 20),
     shell:
-        "NUMBA_NUM_THREADS={threads} {params.python} -m saem_repro run --env {params.source}"
+        "NUMBA_NUM_THREADS={threads} python -m saem_repro run --env {params.source}"
         " --m {wildcards.m} --seed {wildcards.seed} --iterations {params.iterations}"
         " --delta {params.delta} --schedule '{params.schedule}' --variant {params.variant}"
         " {params.horizon} --q0 {params.q0} --label {wildcards.env}"
