@@ -55,6 +55,7 @@ from matplotlib.collections import PolyCollection
 from matplotlib.container import ErrorbarContainer
 from matplotlib.figure import Figure
 from matplotlib.testing.compare import compare_images
+from matplotlib.testing.decorators import remove_ticks_and_titles
 
 from saem_repro.analysis.aggregate import learning_curves
 from saem_repro.analysis.plotting import (
@@ -208,6 +209,81 @@ def test_comparison_detects_a_shifted_fig1_curve(ref, tmp_path):
     result = compare_images(str(baseline), str(png_shifted), tol=TOLERANCE, in_decorator=True)
     assert result is not None, "a 5 % shift of the Fig. 1 curve passed the image comparison"
     assert result["rms"] > TOLERANCE
+
+
+# -- text-free image regression (any matplotlib, any FreeType) ---------------------------------
+#
+# Everything text is removed before the comparison (pytest-mpl's ``remove_text`` clears tick
+# labels and titles; legends, axis labels and annotations are removed here), so what is
+# compared -- curves, bands, markers, reference lines, tick marks, with a
+# fixed axes placement -- does not pass through the text rasteriser. These baselines
+# (tests/baseline/notext/) apply to every matplotlib >= 3.8; regenerate them with
+#     pytest tests/test_figures.py -k without_text --mpl-generate-path=tests/baseline/notext
+
+MPL_COMPARE_NO_TEXT = dict(MPL_COMPARE, baseline_dir="baseline/notext", remove_text=True)
+
+
+def _without_text(fig):
+    for ax in fig.axes:
+        legend = ax.get_legend()
+        if legend is not None:
+            legend.remove()
+        for text in list(ax.texts):
+            text.remove()
+        ax.set_xlabel("")
+        ax.set_ylabel("")
+    for artist in [*fig.legends, *fig.texts]:  # figure legends, suptitle, supxlabel
+        artist.remove()
+    # Fixed axes placement: constrained layout sizes the margins from text extents, which
+    # differ between matplotlib versions even for the empty strings left behind.
+    fig.set_layout_engine("none")
+    fig.subplots_adjust(left=0.04, right=0.98, bottom=0.04, top=0.97, wspace=0.08, hspace=0.12)
+    for ax in fig.axes:
+        ax.set_position(ax.get_subplotspec().get_position(fig))
+    return fig
+
+
+@pytest.mark.mpl_image_compare(filename="fig1_chain.png", **MPL_COMPARE_NO_TEXT)
+def test_fig1_chain_image_without_text(ref):
+    return _without_text(ref.fig1())
+
+
+@pytest.mark.mpl_image_compare(filename="fig2_hallway.png", **MPL_COMPARE_NO_TEXT)
+def test_fig2_hallway_image_without_text(ref):
+    return _without_text(ref.fig2())
+
+
+@pytest.mark.mpl_image_compare(filename="sample_size_chain.png", **MPL_COMPARE_NO_TEXT)
+def test_sample_size_chain_image_without_text(ref):
+    fig = plot_sample_size(ref.curves, "chain", reference=ref.v_star, reference_label="$V^*(1)$")
+    return _without_text(fig)
+
+
+@pytest.mark.mpl_image_compare(filename="sample_size_hallway.png", **MPL_COMPARE_NO_TEXT)
+def test_sample_size_hallway_image_without_text(ref):
+    fig = plot_sample_size(ref.curves, "hallway", reference=HALLWAY_REFERENCE, reference_label="model-based")
+    return _without_text(fig)
+
+
+def test_text_free_comparison_detects_a_shifted_fig1_curve(ref, tmp_path):
+    """The text-free comparison has teeth too: +5 % on the Fig. 1 curve fails it."""
+    baseline = BASELINE_DIR / "notext" / "fig1_chain.png"
+    assert baseline.exists(), f"missing baseline {baseline}: regenerate (see above)"
+    shifted = ref.curves.copy()
+    sel = (shifted["env"] == "chain") & (shifted["m"] == ref.m_fig1)
+    shifted.loc[sel, ["mean", "min", "max"]] *= 1.05
+    images = []
+    for curves in (ref.curves, shifted):
+        with plt.style.context(STYLE_PATH):
+            fig = _without_text(ref.fig1(curves))
+            remove_ticks_and_titles(fig)
+            path = tmp_path / f"{len(images)}.png"
+            fig.savefig(path, dpi=DPI, metadata={"Software": None})
+        _close(fig)
+        images.append(path)
+    assert compare_images(str(baseline), str(images[0]), tol=TOLERANCE) is None
+    result = compare_images(str(baseline), str(images[1]), tol=TOLERANCE, in_decorator=True)
+    assert result is not None and result["rms"] > TOLERANCE
 
 
 @pytest.mark.parametrize(
