@@ -25,6 +25,7 @@ LAYERS = {
     "oracles": 5,
     "analysis": 6,
     "workflow_config": 6,
+    "gym": 6,
     "warm_jit": 7,
     "cli": 8,
     "__main__": 9,
