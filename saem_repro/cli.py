@@ -67,38 +67,37 @@ class _Parser(argparse.ArgumentParser):
         raise exc
 
 
-def _int_type(name: str, low: int, high: int | None = None):
-    """An argparse ``type``: an integer checked with :func:`check_int` (message names ``name``)."""
+def _checked_type(name: str, convert, kind: str, check, **bounds):
+    """An argparse ``type``: ``convert`` the text, then ``check`` it (:func:`check_int` or
+    :func:`check_real`) with ``bounds``; the message names the option ``name``."""
 
-    def parse(text: str) -> int:
+    def parse(text: str):
         try:
-            value = int(text)
+            value = convert(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+            raise argparse.ArgumentTypeError(f"{text!r} is not {kind}") from None
         try:
-            return check_int(name, value, low=low, high=high)
+            return check(name, value, **bounds)
         except ArgumentError as exc:
             raise argparse.ArgumentTypeError(str(exc).removeprefix(f"{name}: ")) from None
 
-    parse.__name__ = "integer"
+    parse.__name__ = kind
     return parse
+
+
+def _int_option(parser, flag: str, low: int, high: int | None = None, **kwargs) -> None:
+    """``parser.add_argument(flag, ...)`` for an integer in ``[low, high]``."""
+    parser.add_argument(flag, type=_int_type(flag, low, high), **kwargs)
+
+
+def _int_type(name: str, low: int, high: int | None = None):
+    """An integer option in ``[low, high]``."""
+    return _checked_type(name, int, "an integer", check_int, low=low, high=high)
 
 
 def _real_type(name: str, **bounds):
-    """An argparse ``type``: a finite real checked with :func:`check_real`."""
-
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-        try:
-            return check_real(name, value, **bounds)
-        except ArgumentError as exc:
-            raise argparse.ArgumentTypeError(str(exc).removeprefix(f"{name}: ")) from None
-
-    parse.__name__ = "number"
-    return parse
+    """A finite real option (``bounds`` as for :func:`check_real`)."""
+    return _checked_type(name, float, "a number", check_real, **bounds)
 
 
 def _build_parser() -> _Parser:
@@ -109,24 +108,27 @@ def _build_parser() -> _Parser:
     parser = _Parser(prog="saem-repro", description=DESCRIPTION, formatter_class=_Formatter)
     parser.add_argument("--version", action="version", version=f"saem-repro {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+
+    def command(name: str, summary: str, description: str) -> _Parser:
+        return sub.add_parser(name, help=summary, description=description, formatter_class=_Formatter)
+
     builtins = "; ".join(f"{e.name}: {e.description}" for e in EXPERIMENTS.values())
     iters = ", ".join(f"{e.iterations} for {e.name}" for e in EXPERIMENTS.values())
 
-    run = sub.add_parser(
+    run = command(
         "run",
-        help="one learning run -> tidy table of exact values per iteration",
-        description="One learning run from the uniform policy; writes one row per iteration.",
-        formatter_class=_Formatter,
+        "one learning run -> tidy table of exact values per iteration",
+        "One learning run from the uniform policy; writes one row per iteration.",
     )
     run.add_argument("--env", required=True, help=f"a built-in env ({builtins}) or a path to a .pomdp file")
     run.add_argument("--algo", default=DEFAULT_LEARNER, help=f"learner: {', '.join(available_learners())}")
-    run.add_argument(
-        "--m", type=_int_type("--m", 1), required=True, help=f"trajectories per iteration (1 to {MAX_M:.0e})"
-    )
-    run.add_argument("--seed", type=_int_type("--seed", 0, 2**63 - 1), default=0, help="random seed (>= 0)")
-    run.add_argument(
+    _int_option(run, "--m", 1, required=True, help=f"trajectories per iteration (1 to {MAX_M:.0e})")
+    _int_option(run, "--seed", 0, 2**63 - 1, default=0, help="random seed (>= 0)")
+    _int_option(
+        run,
         "--iterations",
-        type=_int_type("--iterations", 0, MAX_ITERATIONS),
+        0,
+        MAX_ITERATIONS,
         default=None,
         help=f"iterations after the initial policy (default: {iters}; {FILE_ITERATIONS} for a file)",
     )
@@ -147,25 +149,30 @@ def _build_parser() -> _Parser:
         default="infinite",
         help="mixture model: infinite (eqs. 17-31), finite horizon (Section 5.1), terminal reward (eq. 16)",
     )
-    run.add_argument(
+    _int_option(
+        run,
         "--horizon",
-        type=_int_type("--horizon", 1, MAX_HORIZON),
+        1,
+        MAX_HORIZON,
         default=None,
         help=f"H (1 to {MAX_HORIZON:.0e}) for --variant finite, required there (default: none)",
     )
     run.add_argument(
         "--q0", type=_real_type("--q0", low=0.0), default=0.0, help="initial constant table Q_0 (>= 0)"
     )
-    run.add_argument(
+    _int_option(
+        run,
         "--eval-every",
-        type=_int_type("--eval-every", 1),
+        1,
         default=1,
         metavar="K",
         help="exactly evaluate every K-th iterate only (the last one always) (default: 1)",
     )
-    run.add_argument(
+    _int_option(
+        run,
         "--nodes",
-        type=_int_type("--nodes", 1, MAX_NODES),
+        1,
+        MAX_NODES,
         default=None,
         help="learn an N-node finite-state controller (footnote 2; selects --algo saem-fsc) "
         "(default: memoryless)",
@@ -182,9 +189,10 @@ def _build_parser() -> _Parser:
         metavar="KEY=VALUE",
         help="a learner-specific option (repeatable), e.g. --param eps=0.1 for a baseline (default: none)",
     )
-    run.add_argument(
+    _int_option(
+        run,
         "--max-steps",
-        type=_int_type("--max-steps", 1),
+        1,
         default=DEFAULT_MAX_STEPS,
         help="refuse runs whose estimated number of sampled environment steps is larger",
     )
@@ -201,30 +209,27 @@ def _build_parser() -> _Parser:
         "--no-progress", action="store_true", help="never show a progress bar (default: shown on a terminal)"
     )
 
-    ev = sub.add_parser(
+    ev = command(
         "evaluate",
-        help="print the exact value of a stored policy",
-        description="The exact value of a policy stored by `run --policy-out`, in the model's reward units.",
-        formatter_class=_Formatter,
+        "print the exact value of a stored policy",
+        "The exact value of a policy stored by `run --policy-out`, in the model's reward units.",
     )
     ev.add_argument(
         "--env", required=True, help=f"a built-in env ({', '.join(EXPERIMENTS)}) or a .pomdp file"
     )
     ev.add_argument("--policy", required=True, help="tidy policy table (.csv: input, action, probability)")
 
-    hw = sub.add_parser(
+    hw = command(
         "hallway-model",
-        help="write the generated Hallway POMDP as a .pomdp file",
-        description="Write the Hallway POMDP generated from its map as a Cassandra .pomdp file.",
-        formatter_class=_Formatter,
+        "write the generated Hallway POMDP as a .pomdp file",
+        "Write the Hallway POMDP generated from its map as a Cassandra .pomdp file.",
     )
     hw.add_argument("--out", required=True, help="output .pomdp file")
 
-    jit = sub.add_parser(
+    jit = command(
         "warm-jit",
-        help="compile every Numba kernel into the on-disk cache; report times",
-        description="Compile (or load from the on-disk cache) every Numba kernel; print a report.",
-        formatter_class=_Formatter,
+        "compile every Numba kernel into the on-disk cache; report times",
+        "Compile (or load from the on-disk cache) every Numba kernel; print a report.",
     )
     jit.add_argument("--out", default=None, help="also write the report as a .tsv (default: stdout only)")
     return parser

@@ -117,23 +117,19 @@ class FunctionLearner:
     fn: Callable[..., LearningResult]
     options: tuple[str, ...] = field(default=())
 
-    def run(
-        self,
-        model: TabularModel,
-        *,
-        m: int,
-        iterations: int,
-        seed: int,
-        progress: Callable[[int], None] | None = None,
-        **options: Any,
-    ) -> LearningResult:
-        unknown = sorted(set(options) - set(self.options))
+    def run(self, model: TabularModel, **kwargs: Any) -> LearningResult:
+        """:meth:`Learner.run`: ``fn(model, **kwargs)`` after refusing unknown options."""
+        unknown = sorted(set(kwargs) - set(_INTERFACE) - set(self.options))
         if unknown:
             accepted = ", ".join(self.options) or "none"
             raise ArgumentError(
                 f"{unknown[0]}: not an option of learner {self.name!r} (accepted: {accepted})"
             )
-        return self.fn(model, m=m, iterations=iterations, seed=seed, progress=progress, **options)
+        return self.fn(model, **kwargs)
+
+
+#: Keyword arguments of :meth:`Learner.run` that every learner takes.
+_INTERFACE = ("m", "iterations", "seed", "progress")
 
 
 #: Built-in learners: name -> "module:attribute", imported on first use.

@@ -141,6 +141,28 @@ class SaemResult(LearningResult):
     policies: np.ndarray | None = None
 
 
+def run_parameters(model, sampler, env_name, m, seed, schedule: str, q0, iterations) -> dict:
+    """The run-parameter columns that lead every SAEM table, in their order."""
+    return {
+        "env": env_name or model.name,
+        "m": int(m),
+        "seed": int(seed),
+        "schedule": schedule,
+        "delta": float(sampler.delta),
+        "gamma": float(model.discount),
+        "variant": sampler.variant,
+        "horizon": int(sampler.horizon) if sampler.horizon is not None else -1,
+        "q0": float(q0),
+        "iterations": int(iterations),
+    }
+
+
+def prepend_columns(table: pd.DataFrame, params: dict) -> None:
+    """Insert one constant column per ``params`` item at the front of ``table``, in order."""
+    for i, (key, val) in enumerate(params.items()):
+        table.insert(i, key, val)
+
+
 def run_saem(
     model: TabularModel,
     m: int,
@@ -203,20 +225,7 @@ def run_saem(
 
     table = pd.DataFrame(rows, columns=["iteration", "value", "env_steps", "wall_time_s", "alpha"])
     table = table.astype({"iteration": "int64", "env_steps": "int64"})
-    params = {
-        "env": env_name or model.name,
-        "m": int(m),
-        "seed": int(seed),
-        "schedule": steps.spec,
-        "delta": float(sampler.delta),
-        "gamma": float(model.discount),
-        "variant": variant,
-        "horizon": int(horizon) if horizon is not None else -1,
-        "q0": float(q0),
-        "iterations": int(iterations),
-    }
-    for i, (key, val) in enumerate(params.items()):
-        table.insert(i, key, val)
+    prepend_columns(table, run_parameters(model, sampler, env_name, m, seed, steps.spec, q0, iterations))
     return SaemResult(
         table=table,
         policy=policy,

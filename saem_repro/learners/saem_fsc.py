@@ -51,7 +51,14 @@ import pandas as pd
 from saem_repro.evaluation.exact import FiniteHorizonEvaluator, make_value_function
 from saem_repro.evaluation.fsc import FscEvaluator
 from saem_repro.learners.base import FunctionLearner, LearningResult
-from saem_repro.learners.saem import DEFAULT_SCHEDULE, parse_schedule, policy_from_q, saem_update_q
+from saem_repro.learners.saem import (
+    DEFAULT_SCHEDULE,
+    parse_schedule,
+    policy_from_q,
+    prepend_columns,
+    run_parameters,
+    saem_update_q,
+)
 from saem_repro.models.tabular import TabularModel
 from saem_repro.policies.fsc import ControllerError, FiniteStateController
 from saem_repro.sampling.fsc_sampler import FscSampler
@@ -275,22 +282,8 @@ def run_saem_fsc(
     cols = ["iteration", "value", "env_steps", "wall_time_s", "alpha", "active_nodes"]
     table = pd.DataFrame(rows, columns=cols)
     table = table.astype({"iteration": "int64", "env_steps": "int64", "active_nodes": "int64"})
-    params = {
-        "env": env_name or model.name,
-        "m": int(m),
-        "seed": int(seed),
-        "schedule": steps.spec,
-        "delta": float(sampler.delta),
-        "gamma": float(model.discount),
-        "variant": variant,
-        "horizon": int(horizon) if horizon is not None else -1,
-        "q0": float(q0),
-        "iterations": int(iterations),
-        "n_nodes": n_nodes,
-        "init": str(init),
-    }
-    for i, (key, val) in enumerate(params.items()):
-        table.insert(i, key, val)
+    params = run_parameters(model, sampler, env_name, m, seed, steps.spec, q0, iterations)
+    prepend_columns(table, {**params, "n_nodes": n_nodes, "init": str(init)})
     return SaemFscResult(table=table, controller=fsc, q=q)
 
 

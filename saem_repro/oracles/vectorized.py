@@ -116,16 +116,9 @@ class VectorizedSampler:
     (``variant``, ``delta``, ``horizon``); the random source is a NumPy ``Generator``.
     """
 
-    def __init__(
-        self,
-        model: TabularModel,
-        *,
-        variant: str = "infinite",
-        delta: float | None = None,
-        horizon: int | None = None,
-    ) -> None:
-        # One set of rules for the parameters: the kernel sampler's constructor.
-        spec = SaemSampler(model, variant=variant, delta=delta, horizon=horizon)
+    def __init__(self, model: TabularModel, **params) -> None:
+        # One set of rules (and defaults) for the parameters: the kernel sampler's constructor.
+        spec = SaemSampler(model, **params)
         self.model = model
         self.variant = spec.variant
         self.gamma = spec.gamma
