@@ -580,7 +580,21 @@ def memoryless_policy_value_pairs(model: TabularModel, policy, rewards=None) -> 
 def policy_value(model: TabularModel, policy, rewards=None) -> float:
     """Scalar value of the start distribution, in the units of ``rewards`` (default:
     the original rewards): ``sum_s start(s) V^pi(s)`` for an MDP, the memoryless value
-    for a POMDP. This is what learning curves report."""
+    for a POMDP. This is what learning curves report.
+
+    Parameters
+    ----------
+    model : TabularModel
+    policy : array_like, shape (model.n_policy_inputs, model.n_actions)
+        A memoryless policy (rows: observations of a POMDP, states of an MDP).
+    rewards : array_like, shape (A, S, S), optional
+        Replaces ``model.R`` (e.g. ``model.scaled_rewards()``).
+
+    Returns
+    -------
+    float
+        ``V(pi)`` of eq. 1.
+    """
     if model.is_pomdp:
         return memoryless_policy_value(model, policy, rewards)
     return float(model.start @ mdp_policy_value(model, policy, rewards))
@@ -589,7 +603,19 @@ def policy_value(model: TabularModel, policy, rewards=None) -> float:
 def make_value_function(model: TabularModel, rewards=None):
     """A callable ``policy -> policy_value(model, policy, rewards)`` that prepares the
     policy-independent arrays once (a :class:`MemorylessEvaluator`), for evaluating
-    every iterate of a learning curve."""
+    every iterate of a learning curve.
+
+    Parameters
+    ----------
+    model : TabularModel
+    rewards : array_like, shape (A, S, S), optional
+        Replaces ``model.R``.
+
+    Returns
+    -------
+    callable
+        ``policy (n_policy_inputs, n_actions) -> float``.
+    """
     return MemorylessEvaluator(model, rewards).value
 
 

@@ -104,7 +104,20 @@ def parse_schedule(spec: str) -> StepSizes:
 # Eq. (38) and eq. (40)
 # --------------------------------------------------------------------------------------
 def saem_update_q(q_prev: np.ndarray, statistic: np.ndarray, alpha: float) -> np.ndarray:
-    """Eq. (38): ``Q_k = (1 - alpha_k) Q_{k-1} + alpha_k S_k`` (returns a new array)."""
+    """Eq. (38): ``Q_k = (1 - alpha_k) Q_{k-1} + alpha_k S_k``.
+
+    Parameters
+    ----------
+    q_prev, statistic : numpy.ndarray, shape (n_inputs, n_actions)
+        ``Q_{k-1}`` and ``S_k``.
+    alpha : float
+        ``alpha_k`` in (0, 1].
+
+    Returns
+    -------
+    numpy.ndarray, shape (n_inputs, n_actions)
+        ``Q_k`` (a new array).
+    """
     return (1.0 - alpha) * q_prev + alpha * statistic
 
 
@@ -113,6 +126,18 @@ def policy_from_q(q: np.ndarray, previous_policy: np.ndarray) -> np.ndarray:
 
     A row of ``Q_k`` with no mass (an input never reached with a reward so far) carries
     no information; it keeps its previous policy instead of becoming undefined.
+
+    Parameters
+    ----------
+    q : numpy.ndarray, shape (n_inputs, n_actions)
+        ``Q_k`` (non-negative).
+    previous_policy : numpy.ndarray, shape (n_inputs, n_actions)
+        ``pi_{k-1}``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n_inputs, n_actions)
+        ``pi_k``.
     """
     totals = q.sum(axis=1, keepdims=True)
     has_mass = totals[:, 0] > 0.0
@@ -186,6 +211,44 @@ def run_saem(
     from the stream ``iteration_key(seed, k)``. ``eval_every = K`` evaluates (and gives a
     row of ``table`` to) only the iterates ``k`` with ``k % K == 0`` and the last one; the
     learning itself is unchanged, so those rows equal the rows of a ``K = 1`` run.
+
+    Parameters
+    ----------
+    model : TabularModel
+        The MDP or POMDP; its rewards are scaled into [0, 1] for sampling (eq. 5).
+    m : int
+        Trajectories per iteration (> 0).
+    iterations : int
+        Iterations ``K`` after the initial policy (>= 0).
+    seed : int
+        Non-negative seed of the run's random streams.
+    schedule : str
+        Step sizes ``alpha_k`` (:class:`StepSizes`).
+    delta : float, optional
+        Length-prior parameter of ``variant="infinite"``, ``gamma <= delta < 1``
+        (default ``gamma``: the ``b(t) == 1`` limit).
+    variant : {"infinite", "finite", "terminal"}
+        The mixture model (:class:`~saem_repro.sampling.sampler.SaemSampler`).
+    horizon : int, optional
+        ``H`` of ``variant="finite"`` (required there).
+    q0 : float
+        Constant initial table ``Q_0`` (>= 0).
+    env_name : str, optional
+        The ``env`` column (default ``model.name``).
+    keep_policies : bool
+        Also return every iterate ``pi_0 .. pi_K``.
+    progress : callable, optional
+        Called with ``k`` after iteration ``k``.
+    eval_every : int
+        Evaluate every ``eval_every``-th iterate (and the last).
+
+    Returns
+    -------
+    SaemResult
+        ``table`` (one row per evaluated iterate: run parameters, ``iteration``, ``value``,
+        ``env_steps``, ``wall_time_s``, ``alpha``), ``policy`` and ``q`` of shape
+        ``(model.n_policy_inputs, model.n_actions)``, ``policies`` of shape
+        ``(K + 1, n_policy_inputs, n_actions)`` with ``keep_policies``.
     """
     iterations = check_int("iterations", iterations, low=0)
     eval_every = check_int("eval_every", eval_every, low=1)

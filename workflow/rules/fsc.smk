@@ -70,10 +70,8 @@ rule fsc_warm_jit:
         "results/jit/compile.tsv",
     output:
         "results/jit/fsc_compile.txt",
-    params:
-        python=PYTHON,
     shell:
-        "{params.python} -m saem_repro.analysis.fsc_experiment warm-jit --out {output}"
+        "python -m saem_repro.analysis.fsc_experiment warm-jit --out {output}"
 
 
 rule fsc_runs:
@@ -91,7 +89,6 @@ rule fsc_runs:
         m=r"\d+",
         it=r"\d+",
     params:
-        python=PYTHON,
         source=lambda w: FSC_ENVS[w.fenv]["source"],
         init=lambda w: FSC_SLUG[w.init],
         seeds=_fsc_seeds,
@@ -100,7 +97,7 @@ rule fsc_runs:
         checkpoints=FSC.get("checkpoints", 25),
     threads: 1
     shell:
-        "NUMBA_NUM_THREADS={threads} {params.python} -m saem_repro.analysis.fsc_experiment runs"
+        "NUMBA_NUM_THREADS={threads} python -m saem_repro.analysis.fsc_experiment runs"
         " --env {params.source} --label {wildcards.fenv} --nodes {wildcards.n} --m {wildcards.m}"
         " --seeds {params.seeds} --iterations {wildcards.it} --schedule '{params.schedule}'"
         " --delta {params.delta} --init '{params.init}' --checkpoints {params.checkpoints}"
@@ -124,14 +121,13 @@ rule fsc_gradient:
     wildcard_constraints:
         n=r"\d+",
     params:
-        python=PYTHON,
         source=lambda w: FSC_ENVS[w.fenv]["source"],
         restarts=lambda w: _fsc_gradient_setting(w, "restarts"),
         steps=lambda w: _fsc_gradient_setting(w, "steps"),
         lr=FSC["gradient"]["lr"],
     threads: 1
     shell:
-        "OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 {params.python} -m saem_repro.analysis.fsc_experiment gradient"
+        "OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python -m saem_repro.analysis.fsc_experiment gradient"
         " --env {params.source} --label {wildcards.fenv} --nodes {wildcards.n} --restarts {params.restarts}"
         " --steps {params.steps} --lr {params.lr} --out {output} > {log} 2>&1"
 
@@ -148,9 +144,8 @@ rule fsc:
     log:
         "logs/fsc/report.log",
     params:
-        python=PYTHON,
         init=FSC["init"],
     shell:
-        "{params.python} -m saem_repro.analysis.fsc_experiment report --runs {input.runs}"
+        "python -m saem_repro.analysis.fsc_experiment report --runs {input.runs}"
         " --gradient {input.gradient} --csv {output.csv} --md {output.md} --figure figures/fsc"
         " --init '{params.init}' > {log} 2>&1"
