@@ -2,7 +2,8 @@
 
 Sub-commands: ``run`` (one learning run written as a tidy table), ``evaluate`` (the exact
 value of a stored policy), ``hallway-model`` (the generated Hallway POMDP as a ``.pomdp``
-file) and ``warm-jit`` (compile every Numba kernel into the on-disk cache).
+file), ``solve`` (Perseus: bounds on the optimal POMDP value, alpha-vectors, the greedy
+policy simulated) and ``warm-jit`` (compile every Numba kernel into the on-disk cache).
 
 Every bad input -- an argument, a file, a number out of range, a run too large to finish --
 is reported in :func:`main` as one line ``saem-repro <command>: error: <message>`` on
@@ -218,6 +219,36 @@ def _build_parser() -> _Parser:
         "--env", required=True, help=f"a built-in env ({', '.join(EXPERIMENTS)}) or a .pomdp file"
     )
     ev.add_argument("--policy", required=True, help="tidy policy table (.csv: input, action, probability)")
+
+    solve = command(
+        "solve",
+        "Perseus point-based POMDP solver -> DIR/solve.csv, alpha.csv, trace.csv",
+        "Perseus with point-based policy iteration: bounds on the optimal value at the start\n"
+        "(row o0: the project's convention, a first observation before the first action;\n"
+        "row b0: the literature's, acting at the start distribution), the greedy policy\n"
+        "simulated, and the alpha-vectors. Values are in the model's reward units.",
+    )
+    solve.add_argument(
+        "--env", required=True, help=f"a built-in env ({', '.join(EXPERIMENTS)}) or a .pomdp file"
+    )
+    solve.add_argument(
+        "--seconds",
+        type=_real_type("--seconds", low=0.0, low_open=True, high=1e6),
+        default=None,
+        help="time budget: no stage starts after it (default: none; the stage count then depends on the machine)",
+    )
+    _int_option(
+        solve,
+        "--stages",
+        1,
+        10**6,
+        default=None,
+        help="number of stages (default: as many as --seconds allows; deterministic)",
+    )
+    _int_option(solve, "--beliefs", 1, 10**6, default=3000, help="size of the belief set")
+    _int_option(solve, "--episodes", 2, 10**9, default=10_000, help="simulated episodes per row")
+    _int_option(solve, "--seed", 0, 2**63 - 1, default=0, help="seeds beliefs, stage orders, simulation")
+    solve.add_argument("--out", required=True, help="output directory")
 
     hw = command(
         "hallway-model",
@@ -507,6 +538,31 @@ def _cmd_warm_jit(args: argparse.Namespace) -> None:
             tmp.write_text(text)
 
 
+def _cmd_solve(args: argparse.Namespace) -> None:
+    from saem_repro.planners import perseus as ps
+
+    if args.seconds is None and args.stages is None:
+        raise ArgumentError("give --seconds, --stages or both")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ArgumentError(f"--out {args.out!r}: exists and is not a directory")
+    model = _load(str(args.env))
+    result = ps.perseus(
+        model, seconds=args.seconds, stages=args.stages, n_beliefs=args.beliefs, seed=args.seed
+    )
+    table = ps.solve_table(model, result, n_episodes=args.episodes, seed=args.seed)
+    ps.write_solution(
+        out, {"solve.csv": table, "alpha.csv": ps.alpha_table(model, result), "trace.csv": result.trace}
+    )
+    for row in table.itertuples():
+        print(
+            f"{model.name} [{row.convention}]: lower {row.lower_bound:.6g} upper {row.upper_bound:.6g} "
+            f"simulated {row.simulated_mean:.6g} +- {row.simulated_ci95:.2g} "
+            f"({row.seconds:.1f} s, {row.stages} stages, {row.n_alpha} vectors, {row.n_beliefs} beliefs)"
+        )
+    print(f"-> {out}")
+
+
 def _cmd_hallway_model(args: argparse.Namespace) -> None:
     from saem_repro.models.hallway import hallway
     from saem_repro.models.pomdp_format import write_pomdp
@@ -519,6 +575,7 @@ COMMANDS = {
     "run": _cmd_run,
     "evaluate": _cmd_evaluate,
     "hallway-model": _cmd_hallway_model,
+    "solve": _cmd_solve,
     "warm-jit": _cmd_warm_jit,
 }
 
