@@ -69,20 +69,23 @@ def tabular_arrays(model):
     return P, O, np.array(model.r), np.array(model.start), model.discount
 
 
-def _time(fn, rounds: int) -> list[float]:
+def _time(fn, rounds: int) -> tuple[list[float], list[float]]:
+    """Wall and CPU (process) seconds of ``rounds`` calls after a warm-up call. On the
+    shared machine wall time is CPU time times the inverse of the share of a core we got."""
     fn()  # warm-up
-    out = []
+    wall, cpu = [], []
     enabled = gc.isenabled()
     gc.disable()
     try:
         for _ in range(rounds):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             fn()
-            out.append(time.perf_counter() - t0)
+            wall.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
     finally:
         if enabled:
             gc.enable()
-    return out
+    return wall, cpu
 
 
 def measure(name: str, arrays, solvers, rounds: int, seed: int = 1) -> list[dict]:
@@ -96,10 +99,13 @@ def measure(name: str, arrays, solvers, rounds: int, seed: int = 1) -> list[dict
         ev = SparseMemorylessEvaluator(P, O, r, start, gamma, solver=solver)
         build = time.perf_counter() - t0
         it = iter(policies * 2)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         ev.value(policies[-1])
-        slow = time.perf_counter() - t0 > 2.0  # e.g. SuperLU on random structure: time it once
-        times = _time(lambda: ev.value(next(it)), 1 if slow else rounds)
+        first = (time.perf_counter() - t0, time.process_time() - c0)
+        if first[0] > 5.0:  # e.g. SuperLU on random structure: that one call is the measurement
+            times, cpu = [first[0]], [first[1]]
+        else:
+            times, cpu = _time(lambda: ev.value(next(it)), rounds)
         values = np.array([ev.value(p) for p in policies[:3]])
         if ev.solver == "direct" and "direct" not in reference:
             reference["direct"] = values
@@ -110,12 +116,15 @@ def measure(name: str, arrays, solvers, rounds: int, seed: int = 1) -> list[dict
                 actions=A,
                 observations=N,
                 unknowns=ev.n_unknowns,
-                nnz=ev._system.nnz if hasattr(ev, "_system") else ev.n_unknowns**2,
+                nnz=ev._system.nnz
+                if hasattr(ev, "_system")
+                else (ev._P_big.nnz if hasattr(ev, "_P_big") else ev.n_unknowns**2),
                 requested=solver,
                 solver=ev.solver,
                 build_s=build,
                 best_s=min(times),
                 median_s=statistics.median(times),
+                best_cpu_s=min(cpu),
                 rounds=len(times),
                 values=values,
             )

@@ -498,6 +498,7 @@ def test_automatic_solver_choice_follows_size_and_structure():
     n = 3000
     band = scipy.sparse.diags([np.ones(n - 1), np.ones(n), np.ones(n - 1)], [-1, 0, 1], format="csr")
     assert envelope(band) == n - 1 and choose_solver(n, band.nnz, band) == "direct"
+    assert choose_solver(n, band.nnz, band, lift=40) == "iterative"  # 40 unknowns per state
     rng = np.random.default_rng(0)
     rows, cols = np.repeat(np.arange(n), 4), rng.integers(0, n, size=4 * n)
     expander = scipy.sparse.csr_matrix((np.ones(4 * n), (rows, cols)), shape=(n, n)) + band
@@ -505,7 +506,7 @@ def test_automatic_solver_choice_follows_size_and_structure():
 
 
 def test_iterative_solver_meets_its_residual_tolerance_on_a_large_random_pomdp():
-    """10^3 states, every action observing differently (4000 unknowns, auto -> GMRES):
+    """10^3 states, every action observing differently (4000 unknowns, auto -> BiCGSTAB):
     the relative residual of the solved system is within the stated tolerance, and the
     value agrees with an independent forward propagation sum_t gamma^t E[r_t]."""
     import scipy.sparse
@@ -526,9 +527,12 @@ def test_iterative_solver_meets_its_residual_tolerance_on_a_large_random_pomdp()
     assert ev.solver == "iterative" and ev.n_unknowns == A * S
     pi = rng.dirichlet(np.ones(A), size=N)
     M = np.asarray(ev._O_flat @ pi)
-    system = ev._system.matrix(M.ravel())
     b = np.einsum("ju,ju->j", M[ev._j_rep], r[ev._j_state])
-    x = exact_module._sparse_solve(system, b, "iterative")
+    x = ev._solve(M, b)  # matrix-free BiCGSTAB
+    # The assembled matrix of the direct path (built independently) has the operator's
+    # diagonal, and x solves it to the stated relative residual.
+    system = SparseMemorylessEvaluator(P, O, r, start, gamma, solver="direct")._system.matrix(M.ravel())
+    np.testing.assert_allclose(ev._operator(M[ev._j_rep]).diag, system.diagonal(), rtol=1e-15)
     assert np.linalg.norm(b - system @ x) <= 10 * exact_module.ITERATIVE_RTOL * np.linalg.norm(b)
     # forward propagation of d_t(s, o) with the sparse P (no linear solve)
     d, total = start[:, None] * (sum(O[1:], O[0]) / A).toarray(), 0.0

@@ -114,10 +114,11 @@ def mdp_policy_q(model: TabularModel, policy, rewards=None) -> np.ndarray:
 #: benchmarks/README.md).
 DENSE_MAX_UNKNOWNS = 500
 DENSE_MIN_DENSITY = 0.1
-#: SuperLU is chosen when the envelope of the pattern after reverse Cuthill-McKee
-#: ordering is at most this many times its nonzeros (local structure: little fill).
-DIRECT_MAX_ENVELOPE_RATIO = 30.0
-#: GMRES stops when ``||b - A x||_2 <= ITERATIVE_RTOL ||b||_2``. Since
+#: SuperLU is chosen when the fill estimated from the RCM envelope of the state graph is at
+#: most this (local structure; TagAvoid: 8.4e4, LU in ~15 ms). Random sparse POMDPs of 870
+#: and 1000 states estimate 7e6 - 9e6, and SuperLU takes 15 - 22 s there.
+DIRECT_MAX_FILL = 1_000_000
+#: BiCGSTAB stops when ``||b - A x||_2 <= ITERATIVE_RTOL ||b||_2``. Since
 #: ``||A^-1||_inf <= 1 / (1 - gamma)`` for ``A = I - gamma K`` with ``K`` stochastic, the
 #: relative error of ``x`` is below ``ITERATIVE_RTOL * sqrt(n) / (1 - gamma)`` in the worst
 #: case and far below it in practice (checked against SuperLU in the tests).
@@ -142,24 +143,26 @@ def envelope(pattern: scipy.sparse.spmatrix) -> int:
     return int(np.sum(np.arange(n) - low))
 
 
-def choose_solver(n: int, nnz: int, pattern: scipy.sparse.spmatrix | None = None) -> str:
+def choose_solver(n: int, nnz: int, pattern: scipy.sparse.spmatrix | None = None, lift: float = 1.0) -> str:
     """``"dense"``, ``"direct"`` or ``"iterative"`` for a system of ``n`` unknowns.
 
     Dense LAPACK for at most :data:`DENSE_MAX_UNKNOWNS` unknowns, or up to four times that
     when at least :data:`DENSE_MIN_DENSITY` of the entries are nonzero (a few ms; the
     paper's problems keep their dense results bit for bit). Otherwise the sparsity
-    ``pattern`` decides, since the cost of a sparse LU is its fill: SuperLU when the RCM
-    :func:`envelope` is at most :data:`DIRECT_MAX_ENVELOPE_RATIO` times ``nnz`` (local
-    structure such as grid worlds: TagAvoid's ratio is 10, its LU 15 ms), GMRES for
-    expander-like random structure (ratio ~100, where SuperLU's fill makes a 4000-unknown
-    solve take 10 s while GMRES converges in ~30 iterations). The choice depends only on
-    the model, never on timings, so results are a pure function of the inputs.
+    ``pattern`` decides, since the cost of a sparse LU is its fill: the RCM
+    :func:`envelope` of ``pattern`` (the state graph), times ``lift**2`` when each state
+    carries ``lift`` unknowns on average, estimates it; SuperLU when the estimate is at most
+    :data:`DIRECT_MAX_FILL` (local structure such as grid worlds), Jacobi-preconditioned
+    BiCGSTAB otherwise (expander-like random structure, where SuperLU's fill makes a
+    4000-unknown solve take 10 s while BiCGSTAB converges in ~17 iterations). The choice
+    depends only on the model, never on timings, so results are a pure function of the
+    inputs.
     """
     if n <= DENSE_MAX_UNKNOWNS or (nnz >= DENSE_MIN_DENSITY * n * n and n <= 4 * DENSE_MAX_UNKNOWNS):
         return "dense"
     if pattern is None:
         return "direct"
-    return "direct" if envelope(pattern) <= DIRECT_MAX_ENVELOPE_RATIO * pattern.nnz else "iterative"
+    return "direct" if envelope(pattern) * lift**2 <= DIRECT_MAX_FILL else "iterative"
 
 
 class _WeightedSparse:
@@ -195,23 +198,48 @@ class _WeightedSparse:
         return scipy.sparse.csr_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
 
 
-def _sparse_solve(
-    A: scipy.sparse.csr_matrix, b: np.ndarray, solver: str, fallback: bool = False
-) -> np.ndarray:
-    """Solve ``A x = b`` by SuperLU (``"direct"``) or Jacobi-preconditioned GMRES; with
-    ``fallback``, a GMRES run that misses the tolerance is replaced by SuperLU."""
-    if solver == "direct":
-        return scipy.sparse.linalg.splu(A.tocsc(), permc_spec="COLAMD").solve(b)
-    inv_diag = 1.0 / A.diagonal()
-    prec = scipy.sparse.linalg.LinearOperator(A.shape, matvec=lambda v: inv_diag * v, dtype=np.float64)
-    x, info = scipy.sparse.linalg.gmres(A, b, rtol=ITERATIVE_RTOL, atol=0.0, restart=60, maxiter=200, M=prec)
-    bnorm = float(np.linalg.norm(b))
-    res = float(np.linalg.norm(b - A @ x))
+_BLAS = None
+
+
+def _one_blas_thread():
+    """A context with every loaded BLAS limited to one thread (threadpoolctl).
+
+    The Krylov solver spends its time in vector BLAS calls on n-sized arrays, where threads gain
+    nothing; on the loaded shared machine OpenBLAS threads made a 40 000-unknown solve
+    40 times slower (10 s instead of 0.25 s), and a threaded dot product may sum in an
+    order that depends on the thread count. One thread keeps the result a pure function
+    of the inputs.
+    """
+    global _BLAS
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS = ThreadpoolController()
+    return _BLAS.limit(limits=1, user_api="blas")
+
+
+def _sparse_solve(A, b: np.ndarray, solver: str) -> np.ndarray:
+    """Solve ``A x = b`` by SuperLU (``"direct"``, ``A`` a sparse matrix) or
+    Jacobi-preconditioned BiCGSTAB (``A`` a matrix or a ``LinearOperator`` with a ``diag``
+    attribute), stopped at ``||b - A x||_2 <= ITERATIVE_RTOL ||b||_2`` and checked again.
+
+    BiCGSTAB rather than GMRES: both need ~17 iterations on the benchmark's random POMDPs,
+    but GMRES's Gram-Schmidt over its stored basis took half of a 10^5-state evaluation.
+    """
+    with _one_blas_thread():
+        if solver == "direct":
+            return scipy.sparse.linalg.splu(A.tocsc(), permc_spec="COLAMD").solve(b)
+        diag = A.diag if isinstance(A, scipy.sparse.linalg.LinearOperator) else A.diagonal()
+        inv_diag = 1.0 / diag
+        prec = scipy.sparse.linalg.LinearOperator(
+            A.shape, matvec=lambda v: inv_diag * np.ravel(v), dtype=np.float64
+        )
+        x, info = scipy.sparse.linalg.bicgstab(A, b, rtol=ITERATIVE_RTOL, atol=0.0, maxiter=5000, M=prec)
+        bnorm = float(np.linalg.norm(b))
+        res = float(np.linalg.norm(b - A @ x))
     if info != 0 or res > 10 * ITERATIVE_RTOL * max(bnorm, 1e-300):
-        if fallback:
-            return _sparse_solve(A, b, "direct")
         raise RuntimeError(
-            f"GMRES did not reach the residual tolerance {ITERATIVE_RTOL:g} "
+            f"BiCGSTAB did not reach the residual tolerance {ITERATIVE_RTOL:g} "
             f"(relative residual {res / max(bnorm, 1e-300):.3g}, info={info}); use solver='direct'"
         )
     return x
@@ -303,6 +331,32 @@ class SparseMemorylessEvaluator:
                 own = rep[u] == u
                 j_rep[self._col[u, own]] = u * S + np.flatnonzero(own)  # weights M[(u, s), u']
         self._j_state, self._j_rep = j_state, j_rep
+        self.n_unknowns = n
+        # K has sum_s #rows(s) * sum_u nnz(P[u][s, :]) entries.
+        nnz = int(n_rows @ sum(np.diff(p.indptr) for p in self._P))
+        if solver == "auto":
+            solver = choose_solver(n, nnz)
+            if solver != "dense":
+                # Fill is decided by the state graph: unknowns of a state are numbered together.
+                solver = choose_solver(n, nnz, sum(abs(p) for p in self._P), lift=n / S)
+        self.solver = solver
+        if solver == "iterative":
+            # Matrix-free: (K x)_j = sum_u' w[j, u'] (P[u'] x[col[u']])[state(j)], O(A nnz(P) + A n).
+            self._pdiag = np.stack([p.diagonal() for p in self._P])  # (A, S)
+            self._self_loop = self._col[:, j_state] == np.arange(n)[None, :]  # (A, n)
+            # P_big[(u, s), col(u, s'')] = P[u][s, s'']: one sparse product gives every P[u] X_u.
+            coo = [p.tocoo() for p in self._P]
+            self._P_big = scipy.sparse.csr_matrix(
+                (
+                    np.concatenate([c.data for c in coo]),
+                    (
+                        np.concatenate([u * S + c.row for u, c in enumerate(coo)]),
+                        np.concatenate([self._col[u, c.col] for u, c in enumerate(coo)]),
+                    ),
+                ),
+                shape=(A * S, n),
+            )
+            return
         rows, cols, coef, widx = [], [], [], []
         for u2, c in enumerate(p.tocoo() for p in self._P):
             # every unknown (s, k) at the source state s of an entry P[u2][s, s'']
@@ -316,27 +370,36 @@ class SparseMemorylessEvaluator:
             coef.append(c.data[e])
             widx.append(j_rep[j] * A + u2)
         rows, cols, coef, widx = (np.concatenate(x) for x in (rows, cols, coef, widx))
-        self.n_unknowns = n
-        self.solver = solver
-        self._auto = solver == "auto"
-        if solver == "auto" and choose_solver(n, int(coef.size)) == "dense":
-            self.solver = "dense"
-        if self.solver == "dense":
+        if solver == "dense":
             self._dense = (rows * n + cols, coef, widx)
-            return
-        self._system = _WeightedSparse(n, rows, cols, coef, widx, self.gamma)
-        if solver == "auto":
-            pattern = self._system.matrix(np.ones(int(widx.max()) + 1))
-            self.solver = choose_solver(n, int(coef.size), pattern)
+        else:
+            self._system = _WeightedSparse(n, rows, cols, coef, widx, self.gamma)
+
+    def _operator(self, w: np.ndarray) -> scipy.sparse.linalg.LinearOperator:
+        """``I - gamma K`` as a matrix-free operator for weights ``w[j, u']`` (n, A)."""
+        n, A, S, js = self.n_unknowns, self.n_actions, self.n_states, self._j_state
+        gw = -self.gamma * np.ascontiguousarray(w.T)  # (A, n)
+        P_big = self._P_big
+
+        def matvec(x):
+            y = (P_big @ np.ravel(x)).reshape(A, S)  # y[u, s] = (P[u] X_u)[s]
+            return np.ravel(x) + np.einsum("uj,uj->j", gw, y[:, js])
+
+        op = scipy.sparse.linalg.LinearOperator((n, n), matvec=matvec, dtype=np.float64)
+        op.diag = 1.0 + np.einsum("uj,uj->j", gw, self._pdiag[:, js] * self._self_loop)
+        return op
 
     def _solve(self, w: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Solve the system for weights ``w`` (rows indexed by ``_j_rep``) and right side ``b``."""
         if self.solver == "dense":
             flat, coef, widx = self._dense
             n = self.n_unknowns
             A = np.bincount(flat, weights=-self.gamma * coef * w.ravel()[widx], minlength=n * n).reshape(n, n)
             A[np.diag_indices_from(A)] += 1.0
             return scipy.linalg.solve(A, b, check_finite=False)
-        return _sparse_solve(self._system.matrix(w.ravel()), b, self.solver, fallback=self._auto)
+        if self.solver == "iterative":
+            return _sparse_solve(self._operator(w[self._j_rep]), b, "iterative")
+        return _sparse_solve(self._system.matrix(w.ravel()), b, "direct")
 
     def action_values(self, pi: np.ndarray) -> np.ndarray:
         """``W[s, u]`` (S, A) for a checked policy table ``pi`` (n_inputs, A)."""
@@ -385,7 +448,7 @@ class MemorylessEvaluator:
     learning curve costs one solve each. ``solver="auto"`` picks it by the system's size
     and density (:func:`choose_solver`): a dense LAPACK solve for small systems (the
     paper's problems), SuperLU on ``scipy.sparse`` arrays (:class:`SparseMemorylessEvaluator`)
-    for larger sparse ones with local structure, Jacobi-preconditioned GMRES to a relative
+    for larger sparse ones with local structure, Jacobi-preconditioned BiCGSTAB to a relative
     residual of :data:`ITERATIVE_RTOL` for expander-like ones. For an MDP model
     the policy is state-conditioned and this is plain MDP policy evaluation.
     """
