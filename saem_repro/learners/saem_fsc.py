@@ -48,6 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from saem_repro.errors import check_int, check_real
 from saem_repro.evaluation.exact import FiniteHorizonEvaluator, make_value_function
 from saem_repro.evaluation.fsc import FscEvaluator
 from saem_repro.learners.base import FunctionLearner, LearningResult
@@ -212,12 +213,9 @@ def run_saem_fsc(
     """
     if isinstance(n_nodes, bool) or not isinstance(n_nodes, (int, np.integer)) or n_nodes <= 0:
         raise ControllerError(f"n_nodes: expected a positive integer, got {n_nodes!r}")
-    if iterations < 0:
-        raise ValueError(f"iterations: must be >= 0, got {iterations}")
-    if q0 < 0:
-        raise ValueError(f"q0: must be >= 0 (Q is a weighted count), got {q0}")
-    if eval_every <= 0:
-        raise ValueError(f"eval_every: must be > 0, got {eval_every}")
+    iterations = check_int("iterations", iterations, low=0)
+    q0 = check_real("q0", q0, low=0.0)  # Q is a weighted count
+    eval_every = check_int("eval_every", eval_every, low=1)
     n_nodes = int(n_nodes)
     steps = parse_schedule(schedule)
     sampler = FscSampler(model, variant=variant, delta=delta, horizon=horizon)

@@ -31,13 +31,13 @@ Randomness: one key per run, ``iteration_key(seed, 0)`` (SAEM's iterations use k
 from __future__ import annotations
 
 import math
-import numbers
 import time
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
+from saem_repro.errors import check_int, check_real
 from saem_repro.evaluation.exact import make_value_function
 from saem_repro.learners.baselines import kernels
 from saem_repro.models.tabular import TabularModel
@@ -75,9 +75,7 @@ def _hyper(method: Method, hyper: dict) -> tuple[dict, np.ndarray]:
         )
     h = {**method.defaults, **hyper}
     for k, v in h.items():
-        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
-            raise ValueError(f"{method.name}: {k} must be a finite number, got {v!r}")
-        h[k] = float(v)
+        h[k] = check_real(f"{method.name}: {k}", v)
     if "eps" in h and not 0.0 <= h["eps"] <= 1.0:
         raise ValueError(f"{method.name}: eps must be in [0, 1], got {h['eps']!r}")
     if "tau" in h and not h["tau"] > 0.0:
@@ -154,14 +152,8 @@ def run_baseline(
         raise ValueError(f"method: {method!r} is not one of {', '.join(METHODS)}")
     meth = METHODS[method]
     h, hp = _hyper(meth, hyper)
-    if (
-        isinstance(max_env_steps, bool)
-        or not isinstance(max_env_steps, numbers.Integral)
-        or max_env_steps < 1
-    ):
-        raise ValueError(f"max_env_steps: expected a positive integer, got {max_env_steps!r}")
-    if not math.isfinite(q0):
-        raise ValueError(f"q0: must be finite, got {q0!r}")
+    max_env_steps = check_int("max_env_steps", max_env_steps, low=1)
+    q0 = check_real("q0", q0)
     sampler = SaemSampler(model, variant="infinite", delta=delta)
     gamma, d = float(model.discount), float(sampler.delta)
     X, A = model.n_policy_inputs, model.n_actions
