@@ -245,7 +245,7 @@ def _build_parser() -> _Parser:
         default=None,
         help="number of stages (default: as many as --seconds allows; deterministic)",
     )
-    _int_option(solve, "--beliefs", 1, 10**6, default=3000, help="size of the belief set")
+    _int_option(solve, "--beliefs", 1, 10**6, default=1500, help="size of the belief set")
     _int_option(solve, "--episodes", 2, 10**9, default=10_000, help="simulated episodes per row")
     _int_option(solve, "--seed", 0, 2**63 - 1, default=0, help="seeds beliefs, stage orders, simulation")
     solve.add_argument("--out", required=True, help="output directory")

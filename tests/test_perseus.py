@@ -168,7 +168,14 @@ def test_two_state_value_equals_exact_value_iteration(seed):
     lower = np.max(beliefs @ res.alphas.T, axis=1)
     exact_on_grid = np.max(beliefs @ exact.T, axis=1)
     assert np.all(lower <= exact_on_grid + 1e-6)
-    assert np.all(np.max(beliefs @ res.Q_upper, axis=1) >= exact_on_grid - 1e-9)
+    fib = np.max(beliefs @ res.Q_upper, axis=1)
+    assert np.all(fib >= exact_on_grid - 1e-9)
+    # Sawtooth backups at the belief set tighten the fast informed bound and stay valid.
+    points = np.stack([1 - grid[::50], grid[::50]], axis=1)
+    values, corner, Q = ps.sawtooth_upper_bound(model, points, max_sweeps=200)
+    saw = ps.sawtooth_at(beliefs, points, values, corner, Q)
+    assert np.all(saw <= fib + 1e-12) and np.all(saw >= exact_on_grid - 1e-9)
+    assert np.mean(fib - saw) > 0
 
 
 def test_tiger_reaches_the_literature_optimum():
@@ -176,12 +183,13 @@ def test_tiger_reaches_the_literature_optimum():
     1998; Cassandra's exact solution), within 0.1 %."""
     res = ps.perseus(tiger(), stages=60, n_beliefs=300, seed=0)
     assert res.lower_bound["b0"] == pytest.approx(19.37, rel=1e-3)
+    assert res.lower_bound["b0"] <= res.upper_bound["b0"] < res.lower_bound["b0"] * 1.05
 
 
 @pytest.mark.parametrize("name", ["tiger", "hallway"])
 def test_bound_does_not_exceed_simulated_value(name):
     model = tiger() if name == "tiger" else hallway()
-    res = ps.perseus(model, stages=40 if name == "tiger" else 8, n_beliefs=400, seed=0)
+    res = ps.perseus(model, stages=40 if name == "tiger" else 8, n_beliefs=400, seed=0, upper_sweeps=2)
     table = ps.solve_table(model, res, n_episodes=4000, seed=3)
     for row in table.itertuples():
         assert row.lower_bound <= row.simulated_mean + row.simulated_ci95 + row.truncation_bound
@@ -206,7 +214,7 @@ def test_lower_bound_above_memoryless_policies():
     rng = np.random.default_rng(0)
     values = [ev.value(hw.uniform_policy())]
     values += [ev.value(np.eye(5)[rng.integers(5, size=21)]) for _ in range(20)]
-    res = ps.perseus(hw, stages=8, n_beliefs=400, seed=0)
+    res = ps.perseus(hw, stages=8, n_beliefs=400, seed=0, upper_sweeps=0)
     assert res.lower_bound["o0"] >= max(values)
 
 

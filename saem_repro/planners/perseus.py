@@ -865,6 +865,148 @@ def _simulate_kernel(
     return out
 
 
+@njit(cache=True)
+def _sawtooth_value(b, supp, n_supp, corner, pts, pt_ptr, pt_idx, pt_gap, n_pts, fib_q, A):
+    """Upper bound at ``b``: ``min(FIB(b), c.b + min_k phi_k(b) gap_k)`` with
+    ``phi_k(b) = min_{s in supp b_k} b(s) / b_k(s)`` and ``gap_k = v_k - c.b_k <= 0``."""
+    cb = 0.0
+    for k in range(n_supp):
+        s = supp[k]
+        cb += corner[s] * b[s]
+    best = 0.0
+    for k in range(n_pts):
+        gap = pt_gap[k]
+        if gap >= best:
+            continue
+        phi = np.inf
+        for j in range(pt_ptr[k], pt_ptr[k + 1]):
+            s = pt_idx[j]
+            ratio = b[s] / pts[k, s]
+            if ratio < phi:
+                phi = ratio
+                if phi == 0.0:
+                    break
+        v = phi * gap
+        if v < best:
+            best = v
+    fib = NEG_INF
+    for a in range(A):
+        acc = 0.0
+        for k in range(n_supp):
+            s = supp[k]
+            acc += b[s] * fib_q[s, a]
+        if acc > fib:
+            fib = acc
+    return min(fib, cb + best)
+
+
+@njit(cache=True)
+def _sawtooth_sweeps(
+    pts,
+    pt_ptr,
+    pt_idx,
+    values,
+    corner,
+    fib_q,
+    max_sweeps,
+    tol,
+    S,
+    A,
+    n_obs,
+    gamma,
+    r,
+    p_ptr,
+    p_idx,
+    p_val,
+    o_ptr,
+    o_idx,
+    o_val,
+):
+    """Gauss-Seidel upper-bound backups at the points (HSVI-style sawtooth, Hauskrecht 2000):
+    ``v_k <- min(v_k, max_a [r(b_k,a) + gamma sum_o P(o|b_k,a) UB(tau(b_k,a,o))])``. Every
+    update keeps ``v_k >= V*(b_k)`` because the backup of an upper bound is one."""
+    n_pts = pts.shape[0]
+    gap = np.empty(n_pts)
+    for k in range(n_pts):
+        cb = 0.0
+        for j in range(pt_ptr[k], pt_ptr[k + 1]):
+            s = pt_idx[j]
+            cb += corner[s] * pts[k, s]
+        gap[k] = min(values[k] - cb, 0.0)
+    pa = np.zeros(S)
+    mark = np.zeros(S, dtype=np.bool_)
+    touched = np.empty(S, dtype=np.int64)
+    nb = np.zeros(S)
+    nsupp = np.empty(S, dtype=np.int64)
+    prob = np.empty(n_obs)
+    sweeps = 0
+    while sweeps < max_sweeps:
+        delta = 0.0
+        for k in range(n_pts):
+            b = pts[k]
+            lo = pt_ptr[k]
+            ns = pt_ptr[k + 1] - lo
+            supp = pt_idx[lo : lo + ns]
+            best = NEG_INF
+            for a in range(A):
+                n_t = _propagate(b, supp, ns, a, S, p_ptr, p_idx, p_val, pa, mark, touched)
+                for o in range(n_obs):
+                    prob[o] = 0.0
+                for t in range(n_t):
+                    s2 = touched[t]
+                    row = a * S + s2
+                    for j in range(o_ptr[row], o_ptr[row + 1]):
+                        prob[o_idx[j]] += pa[s2] * o_val[j]
+                val = 0.0
+                for q in range(ns):
+                    s = supp[q]
+                    val += b[s] * r[s, a]
+                fut = 0.0
+                for o in range(n_obs):
+                    if prob[o] <= 0.0:
+                        continue
+                    m = 0
+                    for t in range(n_t):
+                        s2 = touched[t]
+                        w = pa[s2] * O_entry(o_ptr, o_idx, o_val, a * S + s2, o)
+                        if w > 0.0:
+                            nb[s2] = w / prob[o]
+                            nsupp[m] = s2
+                            m += 1
+                    fut += prob[o] * _sawtooth_value(
+                        nb, nsupp, m, corner, pts, pt_ptr, pt_idx, gap, n_pts, fib_q, A
+                    )
+                    for q in range(m):
+                        nb[nsupp[q]] = 0.0
+                _clear(pa, mark, touched, n_t)
+                val += gamma * fut
+                if val > best:
+                    best = val
+            if best < values[k]:
+                d = values[k] - best
+                if d > delta:
+                    delta = d
+                values[k] = best
+                cb = 0.0
+                for q in range(ns):
+                    s = supp[q]
+                    cb += corner[s] * b[s]
+                gap[k] = min(best - cb, 0.0)
+        sweeps += 1
+        if delta <= tol:
+            break
+    return sweeps
+
+
+@njit(cache=True)
+def O_entry(o_ptr, o_idx, o_val, row, o):
+    """``O`` entry ``o`` of CSR row ``row`` (rows are short: a linear scan)."""
+    for j in range(o_ptr[row], o_ptr[row + 1]):
+        if o_idx[j] == o:
+            return o_val[j]
+    return 0.0
+
+
 # -- Python API --------------------------------------------------------------------------------------
 
 
@@ -952,6 +1094,57 @@ def evaluate_policy_graph(model, node_actions, succ, W0=None, tol: float = 1e-10
     W = np.zeros((n, sm.S)) if W0 is None else np.array(W0, dtype=np.float64, order="C")
     err, sweeps = _evaluate_graph(W, acts, succ, tol, max_sweeps, *_graph_args(sm))
     return W, float(err)
+
+
+def sawtooth_upper_bound(
+    model: TabularModel | SparseModel, points, Q=None, max_sweeps: int = 20, tol: float = 1e-9
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Tighten the fast informed bound at ``points`` (k, S) by sawtooth backups.
+
+    Returns ``(values (k,), corner (S,), Q (S, A))``; the upper bound at any belief ``b`` is
+    :func:`sawtooth_at` ``(b, ...)`` = ``min(max_a b.Q[:, a], c.b + min_k phi_k(b) (v_k - c.b_k))``
+    with corner values ``c(s) = max_a Q(s, a)`` (the bound at the belief ``e_s``).
+    """
+    sm = model if isinstance(model, SparseModel) else sparse_model(model)
+    pts = _check_beliefs(points, sm.S)
+    Q = fast_informed_bound(sm) if Q is None else np.ascontiguousarray(Q, dtype=np.float64)
+    values, corner = _sawtooth_run(sm, np.vstack([np.eye(sm.S), pts]), Q, max_sweeps, None, tol)
+    return values[sm.S :], corner, Q
+
+
+def _sawtooth_run(sm: SparseModel, pts, Q, max_sweeps: int, deadline=None, tol: float = 1e-9):
+    """Sawtooth sweeps over ``pts`` whose first ``S`` rows are the corners ``e_s``; after
+    each sweep the corner values become the backed-up ones (they bound every belief through
+    the interpolation). Stops after ``max_sweeps``, at convergence (no value moved by more
+    than ``tol`` relative) or after ``deadline`` (``time.perf_counter``; one sweep at least)."""
+    values = np.max(pts @ Q, axis=1)
+    corner = Q.max(axis=1)
+    ptr, idx = _csr_support(pts)
+    ka = _kernel_args_no_ao(sm)
+    for k in range(max_sweeps):
+        if deadline is not None and k > 0 and time.perf_counter() > deadline:
+            break
+        before = values.copy()
+        _sawtooth_sweeps(pts, ptr, idx, values, corner, Q, 1, 0.0, *ka)
+        corner = np.minimum(corner, values[: sm.S])
+        if np.max(before - values) <= tol * max(1.0, float(np.abs(values).max())):
+            break
+    return values, corner
+
+
+def sawtooth_at(beliefs, points, values, corner, Q) -> np.ndarray:
+    """The sawtooth upper bound (see :func:`sawtooth_upper_bound`) at each row of ``beliefs``."""
+    B = np.atleast_2d(np.asarray(beliefs, dtype=np.float64))
+    pts = np.asarray(points, dtype=np.float64)
+    ptr, idx = _csr_support(pts)
+    cb = pts @ corner
+    gap = np.minimum(np.asarray(values) - cb, 0.0)
+    out = np.empty(B.shape[0])
+    supp = np.empty(B.shape[1], dtype=np.int64)
+    for k, b in enumerate(B):
+        ns = _support(b, supp)
+        out[k] = _sawtooth_value(b, supp, ns, corner, pts, ptr, idx, gap, pts.shape[0], Q, Q.shape[1])
+    return out
 
 
 def start_beliefs(model: TabularModel) -> tuple[np.ndarray, np.ndarray]:
@@ -1072,11 +1265,13 @@ def perseus(
     model: TabularModel,
     seconds: float | None = None,
     stages: int | None = None,
-    n_beliefs: int = 3000,
+    n_beliefs: int = 1500,
     seed: int = 0,
     policy_iteration: bool = True,
     beliefs: np.ndarray | None = None,
     progress=None,
+    upper_points: int = 200,
+    upper_sweeps: int = 100,
 ) -> PerseusResult:
     """Run Perseus stages (with point-based policy iteration) until ``stages`` stages are
     done or the next would start after ``seconds`` (at least one of the two is required).
@@ -1091,6 +1286,11 @@ def perseus(
         Size of the belief set (:func:`collect_beliefs`), unless ``beliefs`` (n, S) is given.
     seed : int
         Seeds belief collection and the stage orders.
+    upper_points, upper_sweeps : int
+        The upper bound: the fast informed bound, tightened by sawtooth backups
+        (:func:`sawtooth_upper_bound`) at the start beliefs and the first ``upper_points``
+        beliefs of the set, for ``upper_sweeps`` sweeps; with a ``seconds`` budget the
+        stages stop at 85 % of it and the sweeps run while time remains (at least one).
     policy_iteration : bool
         Evaluate each stage's policy graph exactly and add its values (module docstring).
     progress : callable, optional
@@ -1127,7 +1327,7 @@ def perseus(
         elapsed = time.perf_counter() - t0
         if stages is not None and stage >= stages:
             break
-        if seconds is not None and stage > 0 and elapsed + last_stage_time > seconds:
+        if seconds is not None and stage > 0 and elapsed + last_stage_time > 0.85 * seconds:
             break
         ts = time.perf_counter()
         order = rng.permutation(B.shape[0]).astype(np.int64)
@@ -1169,6 +1369,15 @@ def perseus(
         trace.append(row)
         if progress is not None:
             progress(row)
+    pts = np.vstack([np.eye(sm.S), extra, B[: check_int("upper_points", upper_points, low=0)]])
+    deadline = None if seconds is None else t0 + seconds
+    ub_vals, corner = _sawtooth_run(sm, pts, Q, check_int("upper_sweeps", upper_sweeps, low=0), deadline)
+    ub_start = sawtooth_at(starts, pts, ub_vals, corner, Q)
+    _, w0 = start_beliefs(model)
+    upper = {
+        "o0": float(w0 @ ub_start),
+        "b0": float(sawtooth_at(np.asarray(model.start), pts, ub_vals, corner, Q)[0]),
+    }
     seconds_used = time.perf_counter() - t0
     return PerseusResult(
         alphas=vecs,
