@@ -9,11 +9,22 @@ min_version("8.0")
 configfile: "config/config.yaml"
 
 
-from saem_repro.workflow_config import check_config, check_schema, run_targets
+from saem_repro.workflow_config import (
+    check_config,
+    check_schema,
+    coerce_config,
+    output_dirs,
+    resolve_profile,
+    run_targets,
+)
 
+coerce_config(config)  # --config values arrive as strings: seeds='[0,1,2]', iterations=50
 check_schema(config, "config/schema.yaml")  # one-line message naming the key
 validate(config, "config/schema.yaml")  # the same schema; also fills in its defaults
 check_config(config)
+# Non-default configurations write under results/<profile>/ and figures/<profile>/.
+PROFILE = resolve_profile(config, "config/config.yaml", "config/schema.yaml")
+RESULTS, FIGDIR, LOGS = output_dirs(PROFILE)
 
 # Shell rules call `python -m saem_repro`, the `python` on the rule's PATH: the rule's conda
 # env under --sdm conda, otherwise the active environment (where the README installs the
@@ -27,16 +38,18 @@ include: "workflow/rules/aggregate.smk"
 include: "workflow/rules/report.smk"
 include: "workflow/rules/analysis.smk"
 include: "workflow/rules/fsc.smk"
-include: "workflow/rules/beyond.smk"
 
 
 rule all:
     default_target: True
     input:
-        "results/curves.csv",
-        "results/final.csv",
-        "results/theorem1.csv",
-        "results/theorem1.md",
-        "results/theorem1.tex",
-        "results/summary.md",
-        expand("figures/{fig}.{ext}", fig=FIGURES, ext=("pdf", "png")),
+        f"{RESULTS}/curves.csv",
+        f"{RESULTS}/final.csv",
+        f"{RESULTS}/final.md",
+        f"{RESULTS}/reference_values.csv",
+        f"{RESULTS}/theorem1.csv",
+        f"{RESULTS}/theorem1.md",
+        f"{RESULTS}/theorem1.tex",
+        f"{RESULTS}/claims.csv",
+        f"{RESULTS}/summary.md",
+        expand(f"{FIGDIR}/{{fig}}.{{ext}}", fig=FIGURES, ext=("pdf", "png")),

@@ -2,11 +2,15 @@ $schema: "https://json-schema.org/draft/2020-12/schema"
 description: Configuration of the saem-repro replication workflow.
 type: object
 additionalProperties: false
-required: [seeds, envs, saem, figures, theorem1]
+required: [seeds, envs, saem, figures, theorem1, reference]
 properties:
   profile:
     type: string
-    description: Name of the configuration (free text, recorded in outputs).
+    pattern: "^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+    description: >
+      Name of the configuration; outputs of any profile other than 'default' go to
+      results/<profile>/ and figures/<profile>/. A configuration that differs from
+      config/config.yaml without naming a profile gets 'custom-<hash>'.
   seeds:
     type: array
     description: Random seeds; one run per (env, m, seed).
@@ -18,16 +22,22 @@ properties:
     description: Experiments by environment name.
     minProperties: 1
     propertyNames:
-      enum: [chain, hallway]
+      pattern: "^[A-Za-z][A-Za-z0-9_]*$"
     additionalProperties:
       type: object
       additionalProperties: false
-      required: [delta, iterations, ms]
+      required: [iterations, ms]
       properties:
+        file:
+          type: string
+          description: >
+            A Cassandra .pomdp file to run (any env name); without it the name must be a
+            built-in (chain, hallway, tiger).
         delta:
           description: >
             Length prior a(T) parameter, gamma < delta < 1; the string 'gamma' selects the
             documented delta = gamma limit (constant b(t)), allowed for the chain only.
+            Default: 0.99 for a POMDP with gamma < 0.99, else (1 + gamma) / 2.
           oneOf:
             - {type: number, exclusiveMaximum: 1}
             - {const: gamma}
@@ -44,7 +54,7 @@ properties:
     properties:
       schedule:
         type: string
-        pattern: "^(burnin:[0-9]+,)?(constant|power):[0-9.eE+-]+$"
+        pattern: "^((burnin|offset):[0-9]+,)?(constant|power):[0-9.eE+-]+$"
       variant: {enum: [infinite, finite, terminal], default: infinite}
       horizon: {type: integer, minimum: 1}
       q0: {type: number, minimum: 0, default: 0.0}
@@ -56,6 +66,12 @@ properties:
       fig1_m: {type: integer, minimum: 1}
       fig2_m_thick: {type: integer, minimum: 1}
       fig2_m_runs: {type: integer, minimum: 1}
+      curve_seeds:
+        type: array
+        description: Seeds drawn in Fig. 1 and Fig. 2 (the paper's five runs); the rest use all seeds.
+        minItems: 1
+        uniqueItems: true
+        items: {type: integer, minimum: 0}
   theorem1:
     type: object
     additionalProperties: false
@@ -68,73 +84,23 @@ properties:
           minItems: 1
           items: {type: number, exclusiveMaximum: 1}
       n_random: {type: integer, minimum: 0}
-      n_mc: {type: integer, minimum: 100}
+      n_mc: {type: integer, minimum: 100, description: "Monte Carlo samples (the pilot when rel_halfwidth is set)"}
+      rel_halfwidth:
+        type: number
+        exclusiveMinimum: 0
+        maximum: 0.5
+        description: Target 95 % half-width of each Monte Carlo row relative to the likelihood.
       seed: {type: integer, minimum: 0}
       learned_m: {type: integer, minimum: 1}
-  beyond:
+  reference:
     type: object
-    description: Issue 11 (snakemake --cores 2 beyond) -- baselines and SAEM ablations.
     additionalProperties: false
-    required: [seeds, tune_seeds, budget, tune_budget, score_steps, report_steps, algos, envs, grids, ablations]
+    required: [restarts, det_starts, seed]
+    description: Model-based reference values (saem_repro.planners.memoryless).
     properties:
-      seeds: {type: integer, minimum: 2, description: "Reported seeds 0..seeds-1."}
-      tune_seeds:
-        type: array
-        minItems: 1
-        uniqueItems: true
-        items: {type: integer, minimum: 0}
-      budget: {type: integer, minimum: 1000}
-      tune_budget: {type: integer, minimum: 1000}
-      score_steps: {type: array, minItems: 1, items: {type: integer, minimum: 1}}
-      report_steps: {type: array, minItems: 1, items: {type: integer, minimum: 1}}
-      algos:
-        type: array
-        minItems: 1
-        uniqueItems: true
-        items: {enum: [saem, mc_egreedy, mc_softmax, qlearning, sarsa_lambda, reinforce]}
-      envs:
-        type: object
-        minProperties: 1
-        propertyNames: {enum: [chain, hallway]}
-        additionalProperties:
-          type: object
-          additionalProperties: false
-          required: [delta]
-          properties:
-            delta:
-              oneOf:
-                - {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
-                - {const: gamma}
-      grids:
-        type: object
-        additionalProperties:
-          type: object
-          minProperties: 1
-          additionalProperties:
-            type: array
-            minItems: 1
-            items: {type: number, minimum: 0}
-      reference_values: {type: string}
-      solver: {type: string}
-      ablations:
-        type: object
-        additionalProperties: false
-        required: [m, budget, terminal_envs, deltas, horizons, exact_em_iterations, exact_em_ms]
-        properties:
-          m:
-            type: object
-            additionalProperties: {type: integer, minimum: 1}
-          budget: {type: integer, minimum: 1000}
-          terminal_envs: {type: array, items: {enum: [chain, hallway]}}
-          deltas:
-            type: array
-            minItems: 1
-            items: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
-          horizons: {type: array, minItems: 1, items: {type: integer, minimum: 1}}
-          exact_em_iterations:
-            type: object
-            additionalProperties: {type: integer, minimum: 1}
-          exact_em_ms: {type: array, minItems: 1, items: {type: integer, minimum: 1}}
+      restarts: {type: integer, minimum: 1, description: "random restarts of the exact-gradient ascent"}
+      det_starts: {type: integer, minimum: 1, description: "starts of the deterministic local search"}
+      seed: {type: integer, minimum: 0}
   resources:
     type: object
     additionalProperties: false

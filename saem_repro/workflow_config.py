@@ -7,12 +7,31 @@ per environment. Every message names the offending key.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from saem_repro.errors import ConfigError
-from saem_repro.models.registry import ENV_NAMES, discount
+from saem_repro.models.registry import ENV_NAMES, EXPERIMENTS, default_delta, discount
 
-__all__ = ["ConfigError", "check_schema", "check_config", "resolve_delta", "run_targets"]
+__all__ = [
+    "ConfigError",
+    "coerce_config",
+    "check_schema",
+    "check_config",
+    "resolve_profile",
+    "output_dirs",
+    "env_file",
+    "env_discount",
+    "resolve_delta",
+    "run_targets",
+]
+
+#: Built-in environments the workflow writes as ``data/<name>.pomdp`` (rule ``builtin_model``).
+GENERATED_MODELS = ("hallway", "tiger")
+#: The profile whose outputs live directly under ``results/`` and ``figures/``.
+DEFAULT_PROFILE = "default"
+#: Keys whose values stay strings even when they look like numbers.
+_STRING_KEYS = {"profile", "file", "schedule"}
 
 
 def check_schema(config: dict, schema_path) -> None:
@@ -34,9 +53,131 @@ def check_schema(config: dict, schema_path) -> None:
         raise ConfigError(f"config key '{key}': {error.message}")
 
 
-def resolve_delta(env: str, delta: Any) -> float:
-    """``delta`` as a number: the string ``'gamma'`` means the ``delta = gamma`` limit."""
-    return discount(env) if delta == "gamma" else float(delta)
+def coerce_config(config: dict) -> dict:
+    """Parse the strings ``snakemake --config`` leaves in ``config`` as YAML, in place.
+
+    ``--config seeds='[0,1,2]'`` arrives as ``['0', '1', '2']`` and ``iterations=50`` may
+    arrive as ``'50'``; every string (also inside lists and nested mappings) that YAML
+    reads as a number, boolean, list or mapping, or that ``float`` reads as a finite
+    number (``1e6``), is replaced by that value, except under
+    the keys in ``_STRING_KEYS``. Strings such as ``gamma`` or ``constant:0.5`` stay
+    strings (YAML reads them as strings). Returns ``config``.
+    """
+    import yaml
+
+    def parse(value, key):
+        if isinstance(value, str) and key not in _STRING_KEYS:
+            try:
+                loaded = yaml.safe_load(value)
+            except yaml.YAMLError:
+                return value
+            if loaded is not None and not isinstance(loaded, str):
+                return parse(loaded, key)
+            try:  # YAML 1.1 reads 1e6 as a string; a number it is
+                number = float(value)
+            except ValueError:
+                return value
+            if not math.isfinite(number):
+                return value
+            return int(number) if number.is_integer() and "." not in value else number
+        if isinstance(value, list):
+            return [parse(v, key) for v in value]
+        if isinstance(value, dict):
+            return {k: parse(v, k) for k, v in value.items()}
+        return value
+
+    for key in list(config):
+        config[key] = parse(config[key], key)
+    return config
+
+
+def _filled(config: dict, schema_path) -> dict:
+    """A deep copy of ``config`` with the schema's defaults filled in (as Snakemake does)."""
+    import copy
+
+    from snakemake.utils import validate
+
+    out = copy.deepcopy(config)
+    validate(out, str(schema_path))
+    return out
+
+
+def resolve_profile(config: dict, default_config_path, schema_path) -> str:
+    """The output profile: where this configuration's results and figures go.
+
+    ``default`` (outputs in ``results/``, ``figures/``) only when the configuration *is*
+    ``default_config_path`` (after filling schema defaults, ignoring the ``profile`` key);
+    a different configuration that did not name its own profile gets
+    ``custom-<8 hex digits of a hash of its content>``, so that no other configuration can
+    overwrite the committed default outputs. Writes the result to ``config['profile']``.
+    """
+    import hashlib
+    import json
+
+    import yaml
+
+    name = config.get("profile", DEFAULT_PROFILE)
+    if name == DEFAULT_PROFILE:
+        with open(default_config_path, encoding="utf-8") as fh:
+            default = yaml.safe_load(fh)
+        mine = {k: v for k, v in _filled(config, schema_path).items() if k != "profile"}
+        theirs = {k: v for k, v in _filled(default, schema_path).items() if k != "profile"}
+        if mine != theirs:
+            digest = hashlib.sha256(json.dumps(mine, sort_keys=True, default=str).encode()).hexdigest()
+            name = f"custom-{digest[:8]}"
+    config["profile"] = name
+    return name
+
+
+def output_dirs(profile: str) -> tuple[str, str, str]:
+    """``(results, figures, logs)`` directories of a profile."""
+    if profile == DEFAULT_PROFILE:
+        return "results", "figures", "logs"
+    return f"results/{profile}", f"figures/{profile}", f"logs/{profile}"
+
+
+def env_file(env: str, spec: dict) -> str | None:
+    """The ``.pomdp`` file a run of ``env`` reads: ``spec['file']``, the generated
+    ``data/<env>.pomdp`` of a built-in POMDP, or None (the chain is built in code)."""
+    if "file" in spec:
+        return str(spec["file"])
+    if env in GENERATED_MODELS:
+        return f"data/{env}.pomdp"
+    return None
+
+
+def env_discount(env: str, spec: dict) -> float:
+    """``gamma`` of ``env``: the registry's (built-ins), or read from an existing ``file``."""
+    path = spec.get("file")
+    if path is None or (env in ENV_NAMES and path == f"data/{env}.pomdp"):
+        if env not in ENV_NAMES:
+            raise ConfigError(
+                f"config key 'envs.{env}': unknown env (expected one of {sorted(ENV_NAMES)} or a 'file' entry)"
+            )
+        return discount(env)
+    from pathlib import Path
+
+    from saem_repro.models.pomdp_format import read_pomdp
+
+    if not Path(path).is_file():
+        raise ConfigError(f"config key 'envs.{env}.file': {path} does not exist")
+    try:
+        return float(read_pomdp(path).discount)
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"config key 'envs.{env}.file': {exc}") from None
+
+
+def resolve_delta(env: str, delta: Any, spec: dict | None = None) -> float:
+    """``delta`` as a number: ``'gamma'`` is the ``delta = gamma`` limit; None (not set)
+    is the registry's default, as on the command line: the experiment's own ``delta`` for
+    a built-in read by name, :func:`saem_repro.models.registry.default_delta` otherwise."""
+    spec = spec or {}
+    gamma = env_discount(env, spec)
+    if delta is None:
+        if env in EXPERIMENTS and "file" not in spec:
+            return EXPERIMENTS[env].resolved_delta()
+        return default_delta(gamma)
+    return gamma if delta == "gamma" else float(delta)
 
 
 def check_config(config: dict) -> None:
@@ -47,11 +188,11 @@ def check_config(config: dict) -> None:
     if not envs:
         raise ConfigError("config key 'envs': no experiment configured")
     for env, spec in envs.items():
-        if env not in ENV_NAMES:
-            raise ConfigError(f"config key 'envs.{env}': unknown env (expected one of {sorted(ENV_NAMES)})")
-        gamma = discount(env)
-        delta = spec["delta"]
-        if delta == "gamma":
+        gamma = env_discount(env, spec)
+        delta = spec.get("delta")
+        if delta is None:
+            pass  # default_delta: valid for every gamma < 1
+        elif delta == "gamma":
             if env != "chain":
                 raise ConfigError(
                     f"config key 'envs.{env}.delta': 'gamma' (the constant-b limit) is documented for the chain "
@@ -65,6 +206,10 @@ def check_config(config: dict) -> None:
             if int(m) <= 0:
                 raise ConfigError(f"config key 'envs.{env}.ms': m = {m} must be > 0")
     figs = config["figures"]
+    curve_seeds = figs.get("curve_seeds", [])
+    if curve_seeds and not any(s in config["seeds"] for s in curve_seeds):
+        # Fig. 1/2 draw the configured seeds that were run (all of them with fewer seeds)
+        raise ConfigError(f"config key 'figures.curve_seeds': none of {curve_seeds} is in 'seeds'")
     if "chain" in envs and figs["fig1_m"] not in envs["chain"]["ms"]:
         raise ConfigError(f"config key 'figures.fig1_m': {figs['fig1_m']} is not in envs.chain.ms")
     if "hallway" in envs:
@@ -75,10 +220,11 @@ def check_config(config: dict) -> None:
     for env, deltas in t1["deltas"].items():
         if env not in envs:
             raise ConfigError(f"config key 'theorem1.deltas.{env}': env is not configured under 'envs'")
+        gamma = env_discount(env, envs[env])
         for d in deltas:
-            if not discount(env) < float(d) < 1.0:
+            if not gamma < float(d) < 1.0:
                 raise ConfigError(
-                    f"config key 'theorem1.deltas.{env}': {d} must satisfy gamma = {discount(env)} < delta < 1"
+                    f"config key 'theorem1.deltas.{env}': {d} must satisfy gamma = {gamma} < delta < 1"
                 )
         if t1["learned_m"] not in envs[env]["ms"]:
             raise ConfigError(f"config key 'theorem1.learned_m': {t1['learned_m']} is not in envs.{env}.ms")
@@ -86,10 +232,13 @@ def check_config(config: dict) -> None:
         raise ConfigError("config key 'saem.horizon': required when saem.variant is 'finite'")
 
 
-def run_targets(config: dict, suffix: str = ".parquet") -> list[str]:
-    """Every per-run output path ``results/runs/{env}/m{m}/seed{seed}{suffix}``."""
+def run_targets(config: dict, suffix: str = ".parquet", results: str | None = None) -> list[str]:
+    """Every per-run output path ``<results>/runs/{env}/m{m}/seed{seed}{suffix}``
+    (``results`` defaults to the directory of ``config['profile']``)."""
+    if results is None:
+        results = output_dirs(config.get("profile", DEFAULT_PROFILE))[0]
     return [
-        f"results/runs/{env}/m{m}/seed{seed}{suffix}"
+        f"{results}/runs/{env}/m{m}/seed{seed}{suffix}"
         for env, spec in config["envs"].items()
         for m in spec["ms"]
         for seed in config["seeds"]

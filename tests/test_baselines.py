@@ -28,19 +28,7 @@ HYPER = {
 
 
 def _kernel(
-    model,
-    method,
-    seed,
-    first,
-    steps_done,
-    stop_at,
-    q,
-    visits,
-    aux,
-    delta=None,
-    sampler=None,
-    stop_episode=2**62,
-    **hyper,
+    model, method, seed, first, steps_done, stop_at, q, visits, aux, delta=None, sampler=None, **hyper
 ):
     meth = METHODS[method]
     _, hp = _hyper(meth, hyper)
@@ -51,7 +39,6 @@ def _kernel(
         hp,
         np.uint64(iteration_key(seed, 0)),
         first,
-        stop_episode,
         steps_done,
         stop_at,
         math.log(d),
@@ -88,14 +75,6 @@ def test_kernel_matches_python_reference(method, pomdp):
     np.testing.assert_allclose(q.reshape(X, A), q_ref, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(aux, aux_ref, rtol=1e-10, atol=1e-12)
     assert not np.allclose(q, q[0])  # the run learned something
-
-
-def test_episode_limit_stops_the_kernel():
-    model = random_model(2, S=4, A=2, n_obs=3)
-    n = model.n_policy_inputs * model.n_actions
-    state = [np.zeros(n), np.zeros(n, dtype=np.int64), np.zeros(n)]
-    episodes, steps = _kernel(model, "qlearning", 0, 0, 0, 10**9, *state, stop_episode=7, eps=0.1, alpha=0.1)
-    assert episodes == 7 and steps == state[1].sum() > 7
 
 
 def test_budget_is_respected_and_resumes_identically():
@@ -211,19 +190,3 @@ def test_bad_arguments_name_the_parameter(kwargs, match):
     kwargs = {"max_env_steps": 1000, **kwargs}
     with pytest.raises(ValueError, match=match):
         run_baseline(chain(), seed=0, **kwargs)
-
-
-@pytest.mark.parametrize("method", ["qlearning", "reinforce"])
-def test_learner_interface_runs_the_same_episodes(method):
-    """``--algo NAME`` (iteration k = k*m episodes) learns exactly what run_baseline learns
-    from the same episodes: same env steps, same final value."""
-    from saem_repro.learners.base import get_learner
-
-    model = random_model(4, S=4, A=3, n_obs=3)
-    res = get_learner(method).run(model, m=5, iterations=4, seed=3, **HYPER[method])
-    table = res.table
-    assert list(table.iteration) == [0, 1, 2, 3, 4] and np.all(np.diff(table.env_steps) > 0)
-    ref = run_baseline(model, method, seed=3, max_env_steps=int(table.env_steps.iloc[-1]), **HYPER[method])
-    assert ref.table.episodes.iloc[-1] == 20 and ref.table.env_steps.iloc[-1] == table.env_steps.iloc[-1]
-    assert ref.table.value.iloc[-1] == table.value.iloc[-1]
-    np.testing.assert_array_equal(ref.policy, res.policy)

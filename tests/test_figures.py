@@ -359,7 +359,8 @@ def test_fig2_draws_thick_mean_and_every_small_m_run(ref):
     np.testing.assert_allclose(segs[:, 1], (rows["mean"] + rows["std"]).to_numpy(float))
 
     small = ref.runs[(ref.runs["env"] == "hallway") & (ref.runs["m"] == ref.m_runs)]
-    dashed = [l for l in ax.get_lines() if l.get_linestyle() == "--"]
+    # the runs are dashed curves; the reference is a dashed horizontal line (2 points)
+    dashed = [l for l in ax.get_lines() if l.get_linestyle() == "--" and len(l.get_xdata()) > 2]
     assert len(dashed) == small["seed"].nunique()
     drawn = sorted(tuple(l.get_ydata()) for l in dashed)
     expected = sorted(
@@ -367,15 +368,15 @@ def test_fig2_draws_thick_mean_and_every_small_m_run(ref):
     )
     assert drawn == expected
     assert all(thick.get_linewidth() > l.get_linewidth() for l in dashed)
-    assert _horizontal_lines(ax, ":") == [HALLWAY_REFERENCE]
+    assert _horizontal_lines(ax, "--") == [HALLWAY_REFERENCE]
     texts = _legend_texts(ax)
     assert len(texts) == 3 and f"m = {ref.m_thick}" in texts[0] and f"m = {ref.m_runs}" in texts[1]
     _close(fig)
 
 
-def test_fig2_without_reference_has_no_dotted_line(ref):
+def test_fig2_without_reference_has_no_reference_line(ref):
     fig = plot_fig2_hallway(ref.curves, ref.runs, m_thick=ref.m_thick, m_runs=ref.m_runs)
-    assert _horizontal_lines(fig.axes[0], ":") == []
+    assert _horizontal_lines(fig.axes[0], "--") == []
     assert len(_legend_texts(fig.axes[0])) == 2
     _close(fig)
 
@@ -396,7 +397,7 @@ def test_sample_size_one_shared_panel_per_m(ref, env):
         ys = [np.asarray(l.get_ydata(), float) for l in ax.get_lines() if len(l.get_ydata()) == len(rows)]
         for col in ("mean", "min", "max"):
             assert any(np.array_equal(y, rows[col].to_numpy(float)) for y in ys), (m, col)
-        assert _horizontal_lines(ax, ":") == [7.5]
+        assert _horizontal_lines(ax, "--") == [7.5]
     # ``ms`` selects and orders the panels.
     fig2 = plot_sample_size(ref.curves, env, ms=ms[::-1])
     assert [ax.get_title().split(" (")[0] for ax in fig2.axes] == [f"m = {m}" for m in ms[::-1]]

@@ -19,6 +19,30 @@ def test_schedules_values():
     assert parse_schedule("power:0.6").satisfies_sa_conditions
     assert not parse_schedule("power:0.5").satisfies_sa_conditions
     assert not parse_schedule("constant:1").satisfies_sa_conditions
+    o = parse_schedule("offset:9,power:1")
+    assert o(1) == 1.0 and o(2) == pytest.approx(10 / 11) and o(91) == pytest.approx(0.1)
+    assert o.satisfies_sa_conditions and o.smooths
+
+
+def test_default_schedule_smooths_as_section_3_requires():
+    """0 < alpha_k < 1 for every k >= 2 (alpha_1 may be 1 since Q_0 carries no information)."""
+    from saem_repro.learners.saem import DEFAULT_SCHEDULE
+
+    steps = parse_schedule(DEFAULT_SCHEDULE)
+    assert steps.smooths and all(0.0 < steps(k) < 1.0 for k in range(2, 2000))
+    assert not parse_schedule("constant:1").smooths
+    assert not parse_schedule("burnin:50,power:0.6").smooths
+    assert parse_schedule("power:0.6").smooths
+
+
+def test_default_delta_is_the_cli_and_workflow_convention():
+    from saem_repro.models import hallway
+
+    assert run_saem(hallway(), 5, 1, seed=0).table["delta"].iloc[0] == 0.99
+    assert run_saem(chain(), 5, 1, seed=0).table["delta"].iloc[0] == 0.99  # gamma: the chain's limit
+    assert run_saem(hallway().with_discount(0.995), 5, 1, seed=0).table["delta"].iloc[0] == pytest.approx(
+        0.9975
+    )
 
 
 @pytest.mark.parametrize(
@@ -31,6 +55,7 @@ def test_schedules_values():
         "power:2",
         "linear:1",
         "burnin:3,constant:0.5",
+        "offset:3,constant:0.5",
         "power:abc",
     ],
 )
@@ -98,8 +123,8 @@ def test_hallway_m1000_improves_on_uniform_policy():
 
 def test_q0_matters_only_when_alpha_is_below_one():
     model = chain()
-    a = run_saem(model, 10, 3, seed=1, q0=0.0).table["value"].to_numpy()
-    b = run_saem(model, 10, 3, seed=1, q0=5.0).table["value"].to_numpy()
+    a = run_saem(model, 10, 3, seed=1, q0=0.0, schedule="constant:1").table["value"].to_numpy()
+    b = run_saem(model, 10, 3, seed=1, q0=5.0, schedule="constant:1").table["value"].to_numpy()
     c = run_saem(model, 10, 3, seed=1, q0=5.0, schedule="constant:0.5").table["value"].to_numpy()
     d = run_saem(model, 10, 3, seed=1, q0=0.0, schedule="constant:0.5").table["value"].to_numpy()
     assert np.array_equal(a, b)

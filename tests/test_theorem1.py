@@ -18,11 +18,13 @@ from conftest import random_policy
 from scipy.stats import binomtest
 
 from saem_repro.analysis.theorem1 import (
+    SHIFT,
     THEOREM1_COLUMNS,
     check_delta,
     mixture_likelihood_exact,
     mixture_likelihood_mc,
     original_likelihood_exact,
+    samples_for_precision,
     theorem1_policies,
     theorem1_table,
     truncation_horizon,
@@ -181,6 +183,41 @@ def test_theorem1_table_columns_and_identities():
         model, {"u1": model.uniform_policy(), "u2": model.uniform_policy()}, deltas=[0.995], n_mc=3000, seed=0
     )
     assert again["likelihood_mc"].iloc[0] != again["likelihood_mc"].iloc[1]
+
+
+@pytest.mark.parametrize("env", ["chain", "hallway"])
+def test_mc_column_has_the_power_to_reject_a_delta_shifted_by_0002(env, hallway):
+    """With the pilot-sized sample every interval is at most 2 % of p wide (half-width) and
+    excludes the exact likelihood of delta -/+ 0.002 (on Hallway 4.8 % away from p at
+    delta = 0.99, i.e. about 4.7 standard errors); the estimate stays within 4 standard
+    errors of the exact p."""
+    from saem_repro.learners.saem import run_saem
+
+    if env == "chain":
+        model, delta = chain(), 0.995
+        pol = model.uniform_policy()
+    else:
+        model, delta = hallway, 0.99
+        pol = run_saem(model, 1000, 15, seed=0, delta=0.99).policy  # value ~0.55: p ~ 0.02
+    df = theorem1_table(model, {"p": pol}, deltas=[delta], n_mc=100_000, seed=3, rel_halfwidth=0.02)
+    row = df.iloc[0]
+    assert row["mc_rel_halfwidth"] <= 0.02
+    assert row["mc_rejects_shift"]
+    p = row["likelihood_exact"]
+    for d2 in (delta - SHIFT, delta + SHIFT):
+        p2 = mixture_likelihood_exact(model, pol, d2).value
+        assert not row["mc_ci_low"] <= p2 <= row["mc_ci_high"]
+    assert abs(row["likelihood_mc"] - p) <= 4 * np.sqrt(p * (1 - p) / row["n_mc"])
+
+
+def test_samples_for_precision():
+    from scipy.stats import norm
+
+    z = norm.ppf(0.975)
+    n = samples_for_precision(0.01, 0.02)
+    assert n == int(np.ceil(z * z * 0.99 / (0.0004 * 0.01)))
+    with pytest.raises(ValueError, match="p"):
+        samples_for_precision(0.0)
 
 
 def test_write_theorem1_outputs(tmp_path):

@@ -56,18 +56,16 @@ def _snakemake(workdir: Path, *args: str, timeout: float = 300, **kwargs) -> sub
     )
 
 
+#: The quick profile's output directories (a non-default profile never writes to results/).
+QRES, QFIG = "results/quick", "figures/quick"
+
+
 def _targets(workdir: Path, config: dict) -> list[Path]:
     figures = ["fig1_chain", "fig2_hallway", "sample_size_chain", "sample_size_hallway"]
-    files = [
-        "data/hallway.pomdp",
-        "results/curves.csv",
-        "results/final.csv",
-        "results/theorem1.csv",
-        "results/theorem1.md",
-        "results/theorem1.tex",
-        "results/summary.md",
-    ]
-    files += [f"figures/{f}.{ext}" for f in figures for ext in ("pdf", "png")]
+    names = ["curves.csv", "final.csv", "final.md", "reference_values.csv", "claims.csv", "summary.md"]
+    names += ["theorem1.csv", "theorem1.md", "theorem1.tex"]
+    files = ["data/hallway.pomdp"] + [f"{QRES}/{n}" for n in names]
+    files += [f"{QFIG}/{f}.{ext}" for f in figures for ext in ("pdf", "png")]
     files += run_targets(config) + run_targets(config, ".policy.csv")
     return [workdir / f for f in files]
 
@@ -78,8 +76,9 @@ def _quick_config() -> dict:
 
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
-    """The quick DAG, run once for the module."""
+    """The quick DAG, run once for the module, in a copy holding the committed default figures."""
     workdir = _copy_workflow(tmp_path_factory.mktemp("quick"))
+    shutil.copytree(REPO / "figures", workdir / "figures")
     t0 = time.perf_counter()
     proc = _snakemake(workdir, "--cores", "2", "--configfile", QUICK)
     elapsed = time.perf_counter() - t0
@@ -94,9 +93,9 @@ def test_quick_dag_produces_every_target(quick_run):
     empty = [str(p.relative_to(workdir)) for p in _targets(workdir, _quick_config()) if p.stat().st_size == 0]
     assert not empty
     # Every PNG really is one, every PDF really is one.
-    for png in (workdir / "figures").glob("*.png"):
+    for png in (workdir / QFIG).glob("*.png"):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
-    for pdf in (workdir / "figures").glob("*.pdf"):
+    for pdf in (workdir / QFIG).glob("*.pdf"):
         assert pdf.read_bytes()[:5] == b"%PDF-", pdf
     # Nothing left behind by the atomic writers.
     assert not list(workdir.rglob(".*.tmp")) and not [
@@ -105,10 +104,36 @@ def test_quick_dag_produces_every_target(quick_run):
     print(f"quick workflow: {elapsed:.1f} s")
 
 
+def test_quick_profile_leaves_the_default_outputs_alone(quick_run):
+    """The quick configuration writes under results/quick and figures/quick only: the
+    committed default figures are byte-identical afterwards and results/ has no default
+    tables."""
+    workdir, _ = quick_run
+    for committed in (REPO / "figures").iterdir():
+        if committed.is_file():
+            assert (workdir / "figures" / committed.name).read_bytes() == committed.read_bytes(), (
+                committed.name
+            )
+    assert sorted(p.name for p in (workdir / "results").iterdir()) == ["quick"]
+    assert not (workdir / "logs" / "runs").exists()  # logs are per profile too
+
+
+def test_config_numbers_from_the_command_line(tmp_path):
+    """``--config`` values arrive as strings; they are parsed, and a configuration other
+    than the default one gets its own profile directory."""
+    workdir = _copy_workflow(tmp_path)
+    proc = _snakemake(workdir, "-n", "--cores", "2", "--configfile", QUICK, "--config", "seeds=[0,1,2]")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert f"{QRES}/runs/chain/m10/seed2.parquet" in proc.stdout
+    proc = _snakemake(workdir, "-n", "--cores", "2", "--config", "seeds=[0,1,2]")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "results/custom-" in proc.stdout and "results/runs/" not in proc.stdout
+
+
 def test_quick_curves_and_final_are_consistent_with_the_runs(quick_run):
     workdir, _ = quick_run
     config = _quick_config()
-    curves = pd.read_csv(workdir / "results/curves.csv")
+    curves = pd.read_csv(workdir / QRES / "curves.csv")
     assert list(curves.columns[:8]) == ["env", "m", "iteration", "mean", "std", "min", "max", "n"]
     runs = pd.concat(pd.read_parquet(workdir / p) for p in run_targets(config))
     for env, spec in config["envs"].items():
@@ -123,14 +148,14 @@ def test_quick_curves_and_final_are_consistent_with_the_runs(quick_run):
             assert row["n"].iloc[0] == len(config["seeds"])
             assert math.isclose(row["mean"].iloc[0], last.mean(), rel_tol=1e-12)
             assert math.isclose(row["min"].iloc[0], last.min(), rel_tol=1e-12)
-    final = pd.read_csv(workdir / "results/final.csv")
+    final = pd.read_csv(workdir / QRES / "final.csv")
     assert set(zip(final["env"], final["m"])) == {(e, m) for e, s in config["envs"].items() for m in s["ms"]}
 
 
 #: The quick configuration's learning curves, committed. Regenerate after an intended
 #: change of the numerics (and say so in the commit message):
 #:     snakemake --cores 2 --configfile config/quick.yaml
-#:     cp results/curves.csv tests/data/quick_curves.csv
+#:     cp results/quick/curves.csv tests/data/quick_curves.csv
 QUICK_CURVES = REPO / "tests" / "data" / "quick_curves.csv"
 #: Relative tolerance of the curve values. The policies are bit-for-bit functions of the
 #: seeds (Numba kernels with a fixed summation order), so on one machine the file is
@@ -143,7 +168,7 @@ CURVES_RTOL = 1e-9
 
 def test_quick_curves_match_the_committed_reference(quick_run):
     workdir, _ = quick_run
-    got = pd.read_csv(workdir / "results/curves.csv")
+    got = pd.read_csv(workdir / QRES / "curves.csv")
     want = pd.read_csv(QUICK_CURVES)
     key = ["env", "m", "iteration", "n"]
     pd.testing.assert_frame_equal(got[key], want[key], check_exact=True)
@@ -164,21 +189,96 @@ def test_curve_comparison_detects_a_small_change(quick_run):
 
 def test_quick_theorem1_table_shows_the_identity(quick_run):
     workdir, _ = quick_run
-    table = pd.read_csv(workdir / "results/theorem1.csv")
+    table = pd.read_csv(workdir / QRES / "theorem1.csv")
     assert set(table["env"]) == {"chain", "hallway"}
     # Theorem 1: p(R=1) / V = 1 - gamma/delta, to ~1e-10 (the truncation bound is far below).
     assert (table["ratio_error"].abs() < 1e-10).all()
-    md = (workdir / "results/theorem1.md").read_text()
+    md = (workdir / QRES / "theorem1.md").read_text()
     assert "|" in md and "chain" in md and "hallway" in md
-    assert "\\begin{tabular}" in (workdir / "results/theorem1.tex").read_text()
+    assert "\\begin{tabular}" in (workdir / QRES / "theorem1.tex").read_text()
 
 
 def test_quick_summary_has_a_verdict_for_each_claim(quick_run):
     workdir, _ = quick_run
-    text = (workdir / "results/summary.md").read_text()
+    text = (workdir / QRES / "summary.md").read_text()
     for needle in ("m = 50", "m = 10", "m = 1000", "m = 100"):
         assert needle in text
     assert text.count("|") > 20
+    claims = pd.read_csv(workdir / QRES / "claims.csv")
+    assert list(claims.columns[:8]) == [
+        "claim",
+        "verdict",
+        "criterion",
+        "n_runs",
+        "successes",
+        "fraction",
+        "ci_low",
+        "ci_high",
+    ]
+    runs_claims = claims[claims["claim"].str.startswith(("Chain", "Hallway, m"))]
+    assert len(runs_claims) == 4 and (runs_claims["n_runs"] == len(_quick_config()["seeds"])).all()
+    assert ((claims["ci_low"] <= claims["fraction"]) & (claims["fraction"] <= claims["ci_high"])).sum() >= 6
+    refs = pd.read_csv(workdir / QRES / "reference_values.csv")
+    hallway = refs[refs["env"] == "hallway"].set_index("reference")["value"]
+    assert (
+        hallway["best_stochastic_memoryless"] >= hallway["best_deterministic_memoryless"] > hallway["uniform"]
+    )
+
+
+def _readme_commands() -> list[list[str]]:
+    """Every ``snakemake ...`` line of the README's shell blocks, comments stripped."""
+    import re
+    import shlex
+
+    text = (REPO / "README.md").read_text()
+    blocks = re.findall(r"```bash\n(.*?)```", text, flags=re.S)
+    lines = [line.strip() for block in blocks for line in block.splitlines()]
+    return [shlex.split(line, comments=True) for line in lines if line.startswith("snakemake ")]
+
+
+def test_readme_snakemake_commands_are_valid(tmp_path):
+    """Each snakemake command the README shows builds its DAG (dry run, -n) in a copy."""
+    commands = _readme_commands()
+    assert len(commands) >= 4
+    workdir = _copy_workflow(tmp_path)
+    for argv in commands:
+        if "--rulegraph" in argv or "--unlock" in argv:
+            continue
+        proc = _snakemake(workdir, *argv[1:], "-n", timeout=180)
+        assert proc.returncode == 0, (argv, proc.stderr[-2000:])
+        assert "Nothing to be done" not in proc.stdout + proc.stderr  # a fresh copy: every job is due
+
+
+def test_example_with_a_pomdp_file_runs_end_to_end(tmp_path):
+    """config/examples/with_tiger.yaml, shrunk to a tiny size: a file-based env (Tiger, written
+    by the workflow) gets its own runs, reference values with the reward map, final table and
+    sample-size figure, all under results/<profile>/ and figures/<profile>/."""
+    workdir = _copy_workflow(tmp_path)
+    example = yaml.safe_load((REPO / "config/examples/with_tiger.yaml").read_text())
+    example["seeds"] = [0, 1]
+    for spec in example["envs"].values():
+        spec["iterations"] = 4
+    example["theorem1"].update(n_mc=2000, rel_halfwidth=0.5)
+    example["reference"].update(restarts=2, det_starts=1)
+    (workdir / "tiny.yaml").write_text(yaml.safe_dump(example))
+    proc = _snakemake(workdir, "--cores", "2", "--configfile", "tiny.yaml")
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    res, fig = workdir / "results/with_tiger", workdir / "figures/with_tiger"
+    runs = pd.read_parquet(res / "runs_all.parquet")
+    tiger = runs[runs["env"] == "tiger"]
+    assert sorted(tiger["m"].unique()) == [10, 100] and tiger["seed"].nunique() == 2
+    assert (tiger["delta"] == 0.99).all() and (tiger["gamma"] == 0.95).all()
+    refs = pd.read_csv(res / "reference_values.csv")
+    t = refs[refs["env"] == "tiger"].set_index("reference")["value"]
+    assert (t["reward_offset"], t["reward_scale"]) == (-100.0, 110.0)
+    # values are in Tiger's own units (the uniform policy loses money)
+    assert t["uniform"] < min(0.0, t["best_stochastic_memoryless"])
+    assert t["best_stochastic_memoryless"] >= tiger["value"].max() - 1e-9
+    final = pd.read_csv(res / "final.csv")
+    assert set(final["env"]) == {"chain", "hallway", "tiger"}
+    assert "## tiger" in (res / "final.md").read_text()
+    assert (fig / "sample_size_tiger.png").read_bytes()[:4] == b"\x89PNG"
+    assert not (workdir / "results/final.csv").exists() and not (workdir / "figures/fig1_chain.png").exists()
 
 
 # --------------------------------------------------------------------------------------
@@ -291,10 +391,11 @@ def test_killed_run_resumes_without_redoing_finished_jobs(tmp_path, quick_run, h
     else:
         # After a power cut Snakemake cannot know whether the (at most --cores = 2) jobs in
         # flight completed, so it re-runs them (rerun-incomplete); nothing else is redone.
-        assert len(redone) <= 2, redone
+        # A run job writes every seed of its (env, m).
+        assert len(redone) <= 2 * len(config["seeds"]), redone
     for name in ("curves.csv", "final.csv"):
-        got = _comparable(pd.read_csv(workdir / "results" / name))
-        want = _comparable(pd.read_csv(reference_dir / "results" / name))
+        got = _comparable(pd.read_csv(workdir / QRES / name))
+        want = _comparable(pd.read_csv(reference_dir / QRES / name))
         pd.testing.assert_frame_equal(got, want, check_exact=True)
     for p in runs:
         rel = p.relative_to(workdir)

@@ -67,3 +67,30 @@ def best_found(runs: pd.DataFrame, env: str) -> float:
     sub = runs[runs["env"] == env]
     last = sub.loc[sub.groupby(["m", "seed"])["iteration"].idxmax()]
     return float(last["value"].max())
+
+
+def final_markdown(final: pd.DataFrame, references: pd.DataFrame | None = None) -> str:
+    """One markdown table per env: final value mean ± std, min, max, runs within 1 % of the
+    reference, and the env's reference values (with the reward map into [0, 1])."""
+    lines = ["# Final values", ""]
+    for env, grp in final.groupby("env", sort=False):
+        ref = grp["best_known"].iloc[0]
+        lines += [
+            f"## {env}",
+            "",
+            f"Reference: {ref:.6g} ({grp['best_known_source'].iloc[0]}).",
+            "",
+            "| m | iterations | final value (mean ± std) | min | max | runs within 1 % |",
+            "| ---: | ---: | --- | ---: | ---: | ---: |",
+        ]
+        for r in grp.itertuples(index=False):
+            lines.append(
+                f"| {r.m} | {r.iterations} | {r.final_mean:.6g} ± {r.final_std:.2g} | {r.final_min:.6g} | "
+                f"{r.final_max:.6g} | {r.n_within_1pct}/{r.n} |"
+            )
+        if references is not None:
+            sub = references[references["env"] == env]
+            lines += ["", "| reference | value | method |", "| --- | ---: | --- |"]
+            lines += [f"| {r.reference} | {r.value:.6g} | {r.method} |" for r in sub.itertuples(index=False)]
+        lines.append("")
+    return "\n".join(lines)

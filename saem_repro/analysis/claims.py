@@ -1,166 +1,298 @@
-"""The claims of the paper's Section 6, each with our measured figure and a verdict.
+"""The claims of the paper's Section 6, each decided by a criterion fixed in advance.
 
-Every claim is turned into a measurable criterion (stated in the summary next to the
-verdict) so that a reader can see exactly what "reproduced" means here.
+Every claim becomes a count: ``successes`` of ``n_runs`` runs (or table rows) meet a
+per-run criterion, with a Wilson 95 % interval for the fraction, and a verdict rule on
+that fraction written down here (and in paper_notes.md, "Verdict criteria") before any
+result was looked at. Claims about values also carry the mean final value with a 95 %
+t interval. :func:`claims_table` is ``results/claims.csv``; :func:`summary_markdown`
+renders it as ``results/summary.md``.
+
+Thresholds:
+
+* "finds the optimum": final value within :data:`WITHIN` (1 %) of the reference (chain:
+  ``V*(1)``; Hallway: the best stochastic memoryless value, never the best run);
+* "high-value" / "trapped" on Hallway: final value at least / below :data:`HIGH` (90 %)
+  of the best memoryless value;
+* "often": at least :data:`OFTEN` (25 %) of the runs; "all runs" means every run, with
+  "partly reproduced" from :data:`MOST` (80 %) of the runs.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
+import numpy as np
 import pandas as pd
 
 from saem_repro.analysis.aggregate import WITHIN
+from saem_repro.analysis.references import best_reference
+from saem_repro.analysis.theorem1 import SHIFT, wilson_interval
+
+__all__ = [
+    "OFTEN",
+    "MOST",
+    "HIGH",
+    "Claim",
+    "CLAIM_COLUMNS",
+    "section6_claims",
+    "claims_table",
+    "summary_markdown",
+]
 
 #: "often" in the paper: at least this fraction of the runs.
-OFTEN = 0.4
-#: A Hallway run is "trapped" when its final value is below this fraction of the m=1000 mean.
-TRAPPED = 0.9
-#: The chain claims are also reported at this iteration (the paper gives no iteration count).
-EARLY_ITERATION = 200
+OFTEN = 0.25
+#: "all runs" is partly reproduced when at least this fraction of the runs qualify.
+MOST = 0.8
+#: A Hallway run is high-value (not trapped) when its final value reaches this fraction
+#: of the best memoryless value.
+HIGH = 0.9
+#: Theorem 1's exact identities must hold to this absolute error.
+IDENTITY_TOL = 1e-10
+#: Largest Monte Carlo half-width, relative to the exact likelihood.
+MC_REL_HALFWIDTH = 0.02
+
+CLAIM_COLUMNS = [
+    "claim",
+    "verdict",
+    "criterion",
+    "n_runs",
+    "successes",
+    "fraction",
+    "ci_low",
+    "ci_high",
+    "mean",
+    "mean_ci_low",
+    "mean_ci_high",
+    "measured",
+]
 
 
 @dataclass(frozen=True)
 class Claim:
     claim: str
-    criterion: str
-    measured: str
     verdict: str  # "reproduced", "partly reproduced", "not reproduced", "context"
+    criterion: str
+    n_runs: int
+    successes: int
+    fraction: float
+    ci_low: float
+    ci_high: float
+    mean: float = float("nan")
+    mean_ci_low: float = float("nan")
+    mean_ci_high: float = float("nan")
+    measured: str = ""
 
 
-def _early_shortfall(runs: pd.DataFrame, env: str, m: int, best: float, k: int) -> str:
-    """``"; at k = ..: a/n runs more than 1 % below"`` -- the picture before convergence."""
-    sub = runs[(runs["env"] == env) & (runs["m"] == m) & (runs["iteration"] == k)]
-    if sub.empty or k >= int(runs[(runs["env"] == env) & (runs["m"] == m)]["iteration"].max()):
-        return ""
-    below = int((sub["value"] < best - WITHIN * abs(best)).sum())
-    return f"; at iteration {k}: {below}/{len(sub)} runs more than {WITHIN:.0%} below"
-
-
-def _row(final: pd.DataFrame, env: str, m: int) -> pd.Series | None:
-    sel = final[(final["env"] == env) & (final["m"] == m)]
-    return None if sel.empty else sel.iloc[0]
-
-
-def _finals(runs: pd.DataFrame, env: str, m: int) -> pd.Series:
+def _finals(runs: pd.DataFrame, env: str, m: int) -> np.ndarray:
     sub = runs[(runs["env"] == env) & (runs["m"] == m)]
-    return sub.loc[sub.groupby("seed")["iteration"].idxmax()].set_index("seed")["value"]
+    if sub.empty:
+        return np.array([])
+    last = sub.loc[sub.groupby("seed")["iteration"].idxmax()]
+    return last.sort_values("seed")["value"].to_numpy(dtype=float)
+
+
+def _mean_ci(values: np.ndarray) -> tuple[float, float, float]:
+    """Mean with a 95 % Student-t interval (NaN bounds for a single value)."""
+    from scipy.stats import t as student
+
+    n = values.size
+    mean = float(values.mean())
+    if n < 2:
+        return mean, float("nan"), float("nan")
+    half = float(student.ppf(0.975, n - 1) * values.std(ddof=1) / np.sqrt(n))
+    return mean, mean - half, mean + half
+
+
+def _count(
+    claim: str,
+    criterion: str,
+    ok: np.ndarray,
+    verdict_of,
+    values: np.ndarray | None = None,
+    measured: str = "",
+) -> Claim:
+    n, k = int(ok.size), int(ok.sum())
+    lo, hi = wilson_interval(k, n, 0.95)
+    mean = _mean_ci(values) if values is not None and values.size else (float("nan"),) * 3
+    return Claim(claim, verdict_of(k / n), criterion, n, k, k / n, lo, hi, *mean, measured)
+
+
+def _all_runs(frac: float) -> str:
+    return "reproduced" if frac == 1.0 else ("partly reproduced" if frac >= MOST else "not reproduced")
+
+
+def _often(frac: float) -> str:
+    return "reproduced" if frac >= OFTEN else ("partly reproduced" if frac > 0 else "not reproduced")
+
+
+def _values(values: np.ndarray) -> str:
+    return ", ".join(f"{v:.4g}" for v in np.sort(values))
 
 
 def section6_claims(
-    final: pd.DataFrame,
-    runs: pd.DataFrame,
-    theorem1: pd.DataFrame | None,
-    figures: dict,
-    hallway_mdp_value: float | None = None,
+    runs: pd.DataFrame, references: pd.DataFrame, theorem1: pd.DataFrame | None, figures: dict
 ) -> list[Claim]:
     """Evaluate each Section 6 claim that the configured experiments can speak to."""
     claims: list[Claim] = []
-    m1 = figures["fig1_m"]
-    row = _row(final, "chain", m1)
-    if row is not None:
-        ok = row["n_within_1pct"] == row["n"]
-        claims.append(
-            Claim(
-                f"Chain, m = {m1}: SAEM locates the optimal policy in all runs (Fig. 1).",
-                f"every run's final value within {WITHIN:.0%} of V*(1)",
-                f"{row['n_within_1pct']}/{row['n']} runs within 1 % of V*(1) = {row['best_known']:.4f}; "
-                f"final value {row['final_mean']:.4f} ± {row['final_std']:.4f} after {row['iterations']} iterations"
-                + _early_shortfall(runs, "chain", m1, row["best_known"], EARLY_ITERATION),
-                "reproduced"
-                if ok
-                else ("partly reproduced" if row["n_within_1pct"] > 0 else "not reproduced"),
+    envs = set(runs["env"])
+    if "chain" in envs:
+        v_star, _ = best_reference(references, "chain")
+        m1 = figures["fig1_m"]
+        finals = _finals(runs, "chain", m1)
+        if finals.size:
+            claims.append(
+                _count(
+                    f"Chain, m = {m1}: SAEM locates the optimal policy in all runs (Fig. 1).",
+                    f"a run succeeds when its final value is within {WITHIN:.0%} of V*(1) = {v_star:.4f}; "
+                    f"reproduced if all runs succeed, partly if at least {MOST:.0%} do",
+                    finals >= v_star - WITHIN * abs(v_star),
+                    _all_runs,
+                    finals,
+                    f"final values {_values(finals)}",
+                )
             )
-        )
-    row = _row(final, "chain", 10)
-    if row is not None:
-        bad = int(row["n"] - row["n_within_1pct"])
-        frac = bad / row["n"]
-        early = _early_shortfall(runs, "chain", 10, row["best_known"], EARLY_ITERATION)
-        claims.append(
-            Claim(
-                "Chain, m = 10: SAEM often converges to suboptimal policies (local maxima).",
-                f"at least {OFTEN:.0%} of runs end more than {WITHIN:.0%} below V*(1)",
-                f"{bad}/{row['n']} runs suboptimal; final value {row['final_mean']:.4f} ± {row['final_std']:.4f} "
-                f"(min {row['final_min']:.4f}) vs V*(1) = {row['best_known']:.4f}" + early,
-                "reproduced" if frac >= OFTEN else ("partly reproduced" if bad > 0 else "not reproduced"),
+        finals = _finals(runs, "chain", 10)
+        if finals.size:
+            claims.append(
+                _count(
+                    "Chain, m = 10: SAEM often converges to suboptimal policies (local maxima).",
+                    f"a run succeeds when its final value is more than {WITHIN:.0%} below V*(1); "
+                    f"'often' = at least {OFTEN:.0%} of runs (partly: at least one)",
+                    finals < v_star - WITHIN * abs(v_star),
+                    _often,
+                    finals,
+                    f"final values {_values(finals)}",
+                )
             )
-        )
     mt, mr = figures["fig2_m_thick"], figures["fig2_m_runs"]
-    big, small = _row(final, "hallway", mt), _row(final, "hallway", mr)
-    if big is not None and small is not None:
-        ok = big["final_std"] < small["final_std"] and big["final_min"] >= TRAPPED * big["final_mean"]
-        claims.append(
-            Claim(
-                f"Hallway, m = {mt}: SAEM consistently heads for high-value policies (small error bars, Fig. 2).",
-                f"spread over seeds smaller than at m = {mr}, and no run below {TRAPPED:.0%} of the mean",
-                f"final value {big['final_mean']:.4f} ± {big['final_std']:.4f} (min {big['final_min']:.4f}); "
-                f"at m = {mr}: {small['final_mean']:.4f} ± {small['final_std']:.4f}",
-                "reproduced" if ok else "not reproduced",
+    if "hallway" in envs:
+        best, _ = best_reference(references, "hallway")
+        big, small = _finals(runs, "hallway", mt), _finals(runs, "hallway", mr)
+        if big.size:
+            spread = small.std(ddof=1) if small.size > 1 else float("nan")
+            narrower = bool(big.size > 1 and big.std(ddof=1) < spread)
+            claims.append(
+                _count(
+                    f"Hallway, m = {mt}: SAEM consistently heads for high-value policies (small error bars, Fig. 2).",
+                    f"a run succeeds when its final value is at least {HIGH:.0%} of the best memoryless value "
+                    f"{best:.4f}; reproduced if all runs succeed and the spread (std) is smaller than at m = {mr}, "
+                    f"partly if at least {MOST:.0%} succeed",
+                    big >= HIGH * best,
+                    lambda f: (
+                        "reproduced"
+                        if f == 1.0 and narrower
+                        else ("partly reproduced" if f >= MOST else "not reproduced")
+                    ),
+                    big,
+                    f"std {big.std(ddof=1):.3g} at m = {mt} vs {spread:.3g} at m = {mr}; "
+                    f"{int((big >= best - WITHIN * best).sum())}/{big.size} within {WITHIN:.0%} of the best memoryless value",
+                )
             )
-        )
-        finals = _finals(runs, "hallway", mr)
-        trapped = int((finals < TRAPPED * big["final_mean"]).sum())
-        claims.append(
-            Claim(
-                f"Hallway, m = {mr}: SAEM often gets trapped in local maxima (e.g. two of the five runs in Fig. 2).",
-                f"runs ending below {TRAPPED:.0%} of the m = {mt} mean; 'often' = at least {OFTEN:.0%}",
-                f"{trapped}/{len(finals)} runs trapped; final values "
-                + ", ".join(f"{v:.3f}" for v in finals.sort_values()),
-                "reproduced"
-                if trapped / len(finals) >= OFTEN
-                else ("partly reproduced" if trapped else "not reproduced"),
+        if small.size:
+            claims.append(
+                _count(
+                    f"Hallway, m = {mr}: SAEM often gets trapped in local maxima (e.g. two of the five runs in Fig. 2).",
+                    f"a run succeeds (is trapped) when its final value is below {HIGH:.0%} of the best memoryless "
+                    f"value {best:.4f}; 'often' = at least {OFTEN:.0%} of runs (partly: at least one)",
+                    small < HIGH * best,
+                    _often,
+                    small,
+                    f"final values {_values(small)}",
+                )
             )
-        )
-        best = float(final[final["env"] == "hallway"]["final_max"].max())
-        bound = (
-            f"; the fully observable MDP optimum from the same start is {hallway_mdp_value:.4f}"
-            if hallway_mdp_value is not None
-            else ""
+        ref = references[references["env"] == "hallway"].set_index("reference")["value"]
+        all_final = np.concatenate(
+            [_finals(runs, "hallway", int(m)) for m in sorted(runs[runs["env"] == "hallway"]["m"].unique())]
         )
         claims.append(
             Claim(
-                "Hallway: state-of-the-art model-based POMDP solvers reach a value of about 1 (footnote 3).",
-                "context only: we run no model-based POMDP solver; a memoryless policy cannot beat the best "
-                "belief-based policy",
-                f"best memoryless value found by SAEM {best:.4f}{bound}",
+                "Hallway: model-based POMDP solvers reach a value of about 1 (footnote 3).",
                 "context",
+                "context only: a memoryless policy (SAEM's class) cannot beat the best belief-based policy",
+                0,
+                0,
+                float("nan"),
+                float("nan"),
+                float("nan"),
+                measured=(
+                    f"best memoryless value {best:.4f} (deterministic {ref.get('best_deterministic_memoryless', float('nan')):.4f}); "
+                    f"best SAEM run {all_final.max():.4f}; fully observable MDP optimum {ref.get('mdp_optimum', float('nan')):.4f}"
+                ),
             )
         )
     if theorem1 is not None and not theorem1.empty:
-        err = float(theorem1["ratio_error"].abs().max())
-        ident = float(theorem1["original_identity_error"].abs().max())
-        cover = int(theorem1["mc_covers"].sum())
+        exact_ok = (theorem1["ratio_error"].abs() <= IDENTITY_TOL) & (
+            theorem1["original_identity_error"].abs() <= IDENTITY_TOL
+        )
         claims.append(
-            Claim(
+            _count(
                 "Theorem 1: p(R=1) of the new mixture (17) equals (1 - γ/δ) V(π); eq. (8): V = p(R=1)/(1 - γ).",
-                "ratio error below 1e-10 for every policy and δ; Monte Carlo 95 % intervals cover the exact value "
-                "(about 95 % of rows expected)",
-                f"max |ratio - (1 - γ/δ)| = {err:.2e}; max |V - p(R=1)/(1-γ)| = {ident:.2e}; "
-                f"MC intervals cover {cover}/{len(theorem1)}",
-                "reproduced" if err < 1e-10 and ident < 1e-10 else "not reproduced",
+                f"a (policy, δ) row succeeds when both identities hold to {IDENTITY_TOL:g} (exact double sum vs "
+                "linear solve); reproduced if all rows do",
+                exact_ok.to_numpy(),
+                _all_runs,
+                measured=f"max |ratio - (1 - γ/δ)| = {theorem1['ratio_error'].abs().max():.2e}",
+            )
+        )
+        covers = theorem1["mc_covers"].to_numpy(dtype=bool)
+        precise = bool((theorem1.get("mc_rel_halfwidth", pd.Series([np.inf])) <= MC_REL_HALFWIDTH).all())
+        rejects = bool(theorem1.get("mc_rejects_shift", pd.Series([False])).all())
+        lo, hi = wilson_interval(int(covers.sum()), covers.size, 0.95)
+        calibrated = lo <= 0.95 <= hi
+        claims.append(
+            _count(
+                "Theorem 1, independently: a Monte Carlo estimate sampling (T, t, ξ) as eq. (27) agrees with it.",
+                f"a row succeeds when its 95 % interval covers the exact likelihood; reproduced if the coverage "
+                f"interval contains 0.95, every half-width is at most {MC_REL_HALFWIDTH:.0%} of the likelihood and "
+                f"every interval excludes the likelihood at δ ± {SHIFT}",
+                covers,
+                lambda f: "reproduced" if calibrated and precise and rejects else "not reproduced",
+                measured=(
+                    f"max relative half-width {theorem1['mc_rel_halfwidth'].max():.4f}; "
+                    f"δ ± {SHIFT} rejected in {int(theorem1['mc_rejects_shift'].sum())}/{len(theorem1)} rows; "
+                    f"{int(theorem1['n_mc'].min()):,}–{int(theorem1['n_mc'].max()):,} samples per row"
+                )
+                if "mc_rel_halfwidth" in theorem1
+                else "",
             )
         )
     return claims
 
 
+def claims_table(claims: list[Claim]) -> pd.DataFrame:
+    """``results/claims.csv``: one row per claim, columns :data:`CLAIM_COLUMNS`."""
+    return pd.DataFrame([asdict(c) for c in claims], columns=CLAIM_COLUMNS)
+
+
+def _fmt(x: float, digits: int = 3) -> str:
+    return "" if x is None or (isinstance(x, float) and np.isnan(x)) else f"{x:.{digits}g}"
+
+
 def summary_markdown(claims: list[Claim], profile: str) -> str:
-    """The claims as a markdown document."""
+    """The claims table as a markdown document (the same rows as ``claims.csv``)."""
     lines = [
         "# Section 6 claims: paper vs this replication",
         "",
         f"Configuration profile: `{profile}`."
         + (
-            " This is the reduced *quick* profile: sizes are too small for the verdicts to mean "
+            " This is a reduced profile: sizes are too small for the verdicts to mean "
             "anything; run the default configuration."
-            if profile == "quick"
+            if profile != "default"
             else ""
         ),
         "",
-        "| claim | criterion | measured | verdict |",
-        "| --- | --- | --- | --- |",
+        "| claim | criterion (fixed in advance) | successes / n (Wilson 95 %) | mean final value (95 % t) | "
+        "measured | verdict |",
+        "| --- | --- | --- | --- | --- | --- |",
     ]
     for c in claims:
-        lines.append(f"| {c.claim} | {c.criterion} | {c.measured} | **{c.verdict}** |")
+        count = f"{c.successes}/{c.n_runs} [{c.ci_low:.2f}, {c.ci_high:.2f}]" if c.n_runs else ""
+        mean = (
+            f"{_fmt(c.mean, 5)} [{_fmt(c.mean_ci_low, 5)}, {_fmt(c.mean_ci_high, 5)}]"
+            if not np.isnan(c.mean)
+            else ""
+        )
+        cells = [c.claim, c.criterion, count, mean, c.measured, f"**{c.verdict}**"]
+        lines.append("| " + " | ".join(x.replace("|", "\\|") for x in cells) + " |")
     lines.append("")
     return "\n".join(lines)

@@ -146,12 +146,15 @@ def _runs_word(n: int) -> str:
 # -- the paper's figures -------------------------------------------------------------------
 
 
-def plot_fig1_chain(curves: pd.DataFrame, v_star: float, m: int = 50, *, env: str = "chain") -> Figure:
+def plot_fig1_chain(
+    curves: pd.DataFrame, v_star: float, m: int = 50, *, env: str = "chain", note: str = ""
+) -> Figure:
     """Fig. 1 (Section 6): the SAEM learning curve on the chain MDP, ``m`` trajectories per iteration.
 
     Mean of ``V(pi_k)`` over the runs as a line, mean +- one standard deviation as a shaded
     band, and the optimal value ``V*(1)`` (``v_star``, the start state's value under the
-    optimal policy, same units as ``value``) as a dashed horizontal line.
+    optimal policy, same units as ``value``) as a dashed horizontal line. ``note`` is
+    appended to the curve's legend label (e.g. which seeds the curves average).
     """
     _require_columns(curves, CURVES_COLUMNS, "curves")
     v_star = float(v_star)
@@ -175,7 +178,7 @@ def plot_fig1_chain(curves: pd.DataFrame, v_star: float, m: int = 50, *, env: st
             marker="o",
             markersize=2.5,
             markevery=max(1, len(k) // 50),
-            label=f"SAEM, m = {m} (mean of {n} {_runs_word(n)})",
+            label=f"SAEM, m = {m} (mean of {n} {_runs_word(n)}{note})",
         )
         optimum = ax.axhline(
             v_star,
@@ -199,14 +202,16 @@ def plot_fig2_hallway(
     *,
     env: str = "hallway",
     reference_label: str = "reference",
+    note: str = "",
 ) -> Figure:
     """Fig. 2 (Section 6): SAEM learning curves on the Hallway POMDP for two sample sizes.
 
     For ``m_thick`` trajectories per iteration: the mean of ``V(pi_k)`` over the runs as a
     thick line with error bars of one standard deviation (from ``curves``). For ``m_runs``:
     every run (seed) of ``runs`` as its own dashed line. ``reference`` (e.g. the value of
-    model-based POMDP solvers, about 1 according to the paper's footnote 3) adds a dotted
-    horizontal line labelled ``reference_label``.
+    best memoryless policy) adds a
+    horizontal line labelled ``reference_label`` (dashed black; the runs are dashed in
+    colour). ``note`` is appended to both sample sizes' legend labels.
     """
     _require_columns(curves, CURVES_COLUMNS, "curves")
     _require_columns(runs, RUNS_COLUMNS, "runs")
@@ -226,7 +231,7 @@ def plot_fig2_hallway(
                 linewidth=2.5,
                 elinewidth=1.0,
                 zorder=3,
-                label=f"m = {m_thick}: mean ± std of {n} {_runs_word(n)}",
+                label=f"m = {m_thick}: mean ± std of {n} {_runs_word(n)}{note}",
             )
         ]
         for i, seed in enumerate(seeds):
@@ -237,7 +242,7 @@ def plot_fig2_hallway(
                 raise ValueError(
                     f"runs: column 'value' is not finite for env={env!r}, m={m_runs}, seed={seed}"
                 )
-            label = f"m = {m_runs}: each of {len(seeds)} {_runs_word(len(seeds))}" if i == 0 else None
+            label = f"m = {m_runs}: each of {len(seeds)} {_runs_word(len(seeds))}{note}" if i == 0 else None
             (line,) = ax.plot(
                 run["iteration"].to_numpy(dtype=float),
                 run["value"].to_numpy(dtype=float),
@@ -251,7 +256,7 @@ def plot_fig2_hallway(
         if reference is not None:
             handles.append(
                 ax.axhline(
-                    float(reference), color="black", linestyle=":", linewidth=1.2, label=reference_label
+                    float(reference), color="black", linestyle="--", linewidth=1.2, label=reference_label
                 )
             )
         _label_axes(ax)
@@ -271,7 +276,7 @@ def plot_sample_size(
 
     Panels share the y axis. Each shows the mean over runs, a band of mean +- one
     standard deviation and the per-iteration minimum and maximum over runs as thin lines;
-    ``reference`` (e.g. ``V*(1)`` for the chain) is a dotted line in every panel. ``ms``
+    ``reference`` (e.g. ``V*(1)`` for the chain) is a dashed line in every panel. ``ms``
     selects and orders the panels (default: all m present, increasing).
     """
     _require_columns(curves, CURVES_COLUMNS, "curves")
@@ -298,7 +303,7 @@ def plot_sample_size(
             ax.plot(k, rows["max"].to_numpy(dtype=float), color=_GREY, linewidth=0.6)
             if reference is not None:
                 ax.axhline(
-                    float(reference), color="black", linestyle=":", linewidth=1.0, label=reference_label
+                    float(reference), color="black", linestyle="--", linewidth=1.0, label=reference_label
                 )
             n = _n_runs(rows)
             ax.set_title(f"m = {m_} ({n} {_runs_word(n)})")

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numba
 import numpy as np
 import pandas as pd
 
@@ -31,7 +32,6 @@ from saem_repro.evaluation.exact import (
     expected_rewards,
     policy_value,
 )
-from saem_repro.evaluation.simulate import VectorSimulator
 from saem_repro.io import atomic_path, write_text_atomic
 from saem_repro.models.tabular import TabularModel
 from saem_repro.policies.tabular import check_memoryless_policy
@@ -45,6 +45,7 @@ __all__ = [
     "original_likelihood_exact",
     "mixture_likelihood_mc",
     "wilson_interval",
+    "samples_for_precision",
     "theorem1_policies",
     "theorem1_table",
     "theorem1_markdown",
@@ -145,6 +146,71 @@ def wilson_interval(hits: int, n: int, confidence: float = 0.95) -> tuple[float,
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+def _sparse_cumulative(p) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse-CDF tables over each row's support: ``(index, cum)`` of shape
+    ``p.shape[:-1] + (W,)`` with ``W`` the widest support. ``cum`` ends in exactly 1 and
+    padding repeats the last entry, so a linear scan for the first ``cum > u`` stops
+    within the support; Hallway's rows have 1-4 nonzeros, so a draw costs a few compares."""
+    p = np.asarray(p, dtype=np.float64)
+    flat = p.reshape(-1, p.shape[-1])
+    width = max(1, int((flat > 0).sum(axis=1).max()))
+    index = np.zeros((flat.shape[0], width), dtype=np.int64)
+    cum = np.ones((flat.shape[0], width))
+    for i, row in enumerate(flat):
+        nz = np.flatnonzero(row > 0)
+        if nz.size == 0:
+            continue  # an unreachable row; never drawn from
+        index[i, : nz.size] = nz
+        index[i, nz.size :] = nz[-1]
+        cum[i, : nz.size] = np.cumsum(row[nz])
+        cum[i, nz.size - 1 :] = 1.0
+    shape = p.shape[:-1] + (width,)
+    return np.ascontiguousarray(index.reshape(shape)), np.ascontiguousarray(cum.reshape(shape))
+
+
+@numba.njit(cache=True, inline="always")
+def _draw(index_row, cum_row, u):
+    j = 0
+    while u >= cum_row[j] and j < cum_row.size - 1:
+        j += 1
+    return index_row[j]
+
+
+@numba.njit(cache=True)
+def _mc_hits(n, seed, log_delta, log_ratio, start, z0, pi, P, O, r01, observe):
+    """Count ``R = 1`` over ``n`` draws of eq. (27): ``T ~ a``, ``t ~ b``, and for ``t <= T``
+    a length-``t`` trajectory with ``R ~ Bernoulli(r01[x_t, u_t])``; ``R = 0`` for ``t > T``.
+
+    ``T = floor(log U / log delta)`` has ``P(T >= k) = delta^k`` (eq. 19); likewise ``t``
+    with ``gamma/delta`` (eq. 20). Each distribution is an ``(index, cum)`` pair from
+    :func:`_sparse_cumulative`. ``observe`` is False for an MDP (the policy sees the
+    state). Numba's generator, seeded here, makes the count a pure function of ``seed``.
+    """
+    np.random.seed(seed)
+    s_i, s_c = start
+    z_i, z_c = z0
+    p_i, p_c = pi
+    P_i, P_c = P
+    O_i, O_c = O
+    hits = 0
+    for _ in range(n):
+        T = np.floor(np.log(1.0 - np.random.random()) / log_delta)
+        t = np.floor(np.log(1.0 - np.random.random()) / log_ratio)
+        if t > T:
+            continue  # eq. (18): p(R=1 | xi, T) = 0 for |xi| > T
+        s = _draw(s_i, s_c, np.random.random())
+        o = _draw(z_i[s], z_c[s], np.random.random()) if observe else s
+        u = _draw(p_i[o], p_c[o], np.random.random())
+        for _step in range(int(t)):
+            s2 = _draw(P_i[u, s], P_c[u, s], np.random.random())
+            o = _draw(O_i[u, s2], O_c[u, s2], np.random.random()) if observe else s2
+            s = s2
+            u = _draw(p_i[o], p_c[o], np.random.random())
+        if np.random.random() < r01[s, u]:
+            hits += 1
+    return hits
+
+
 def mixture_likelihood_mc(
     model: TabularModel, policy, delta: float, n_samples: int, seed=None, confidence: float = 0.95
 ) -> MCResult:
@@ -152,34 +218,39 @@ def mixture_likelihood_mc(
     ``T ~ a``, ``t ~ b``; if ``t <= T`` run the policy for ``t`` steps (a length-``t``
     trajectory) and draw ``R ~ Bernoulli(r01(x_t, u_t))`` (eq. 5, scaled expected
     reward), otherwise ``R = 0`` (eq. 18). The interval is the Wilson score interval at
-    ``confidence``. ``seed`` is anything :func:`numpy.random.default_rng` accepts.
+    ``confidence``.
+
+    The sampler is a Numba loop of its own (inverse-CDF draws over each row's support),
+    sharing nothing with the exact double sum or with the SAEM kernels, so it is an
+    independent route to the likelihood; 10^7-10^8 samples take seconds. ``seed`` is
+    anything :class:`numpy.random.SeedSequence` accepts (or a ``SeedSequence``); the
+    32-bit seed of Numba's generator is drawn from it.
     """
     d = check_delta(model, delta)
     n = check_int("n_samples", n_samples, low=1)
     pi = check_memoryless_policy(model, policy)
-    rng = np.random.default_rng(seed)
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    seed32 = int(ss.generate_state(1, dtype=np.uint32)[0])
     gamma = model.discount
-    # numpy's geometric counts trials up to the first success (>= 1); ours start at 0.
-    T = rng.geometric(1.0 - d, size=n) - 1
-    t = rng.geometric(1.0 - gamma / d, size=n) - 1
-    t_live = np.sort(t[t <= T])[::-1]  # longest first: live set is a prefix
-    hits = 0
-    if t_live.size:
-        sim = VectorSimulator(model, pi)
-        r01 = expected_reward_table(model, model.scaled_rewards())
-        s, o = sim.reset(t_live.size, rng)
-        for step in range(int(t_live[0]) + 1):
-            alive = int(np.searchsorted(-t_live, -step, side="right"))  # count of t_i >= step
-            s, o = s[:alive], o[:alive]
-            u = sim.act(o, rng)
-            ending = t_live[:alive] == step
-            if ending.any():
-                p = r01[s[ending], u[ending]]
-                hits += int(np.count_nonzero(rng.random(p.size) < p))
-            if step < t_live[0]:
-                s, _, o = sim.step(s, u, rng)
+    r01 = np.ascontiguousarray(expected_reward_table(model, model.scaled_rewards()))
+    observe = model.is_pomdp
+    O = _sparse_cumulative(model.O) if observe else _sparse_cumulative(np.ones((1, 1, 1)))
+    z0 = _sparse_cumulative(model.initial_observation) if observe else _sparse_cumulative(np.ones((1, 1)))
+    tables = (_sparse_cumulative(model.start), z0, _sparse_cumulative(pi), _sparse_cumulative(model.P), O)
+    hits = int(_mc_hits(n, seed32, math.log(d), math.log(gamma / d), *tables, r01, observe))
     lo, hi = wilson_interval(hits, n, confidence)
     return MCResult(hits / n, lo, hi, n, hits, confidence)
+
+
+def samples_for_precision(p: float, rel_halfwidth: float = 0.02, confidence: float = 0.95) -> int:
+    """Samples ``n`` for a binomial interval of half-width ``rel_halfwidth * p`` (normal
+    approximation): ``n = z^2 (1 - p) / (rel_halfwidth^2 p)``."""
+    from scipy.stats import norm
+
+    if not 0.0 < p < 1.0:
+        raise ArgumentError(f"p: must be in (0, 1), got {p!r}")
+    z = float(norm.ppf(0.5 + confidence / 2.0))
+    return math.ceil(z * z * (1.0 - p) / (rel_halfwidth * rel_halfwidth * p))
 
 
 def theorem1_policies(
@@ -196,6 +267,9 @@ def theorem1_policies(
         out["learned"] = check_memoryless_policy(model, learned).copy()
     return out
 
+
+#: The delta shift the Monte Carlo column must be able to tell apart (``mc_rejects_shift``).
+SHIFT = 0.002
 
 #: Column order of :func:`theorem1_table`.
 THEOREM1_COLUMNS = (
@@ -214,6 +288,8 @@ THEOREM1_COLUMNS = (
     "mc_ci_low",
     "mc_ci_high",
     "mc_covers",
+    "mc_rel_halfwidth",
+    "mc_rejects_shift",
     "original_likelihood",
     "original_identity_error",
     "n_mc",
@@ -221,13 +297,31 @@ THEOREM1_COLUMNS = (
 
 
 def theorem1_table(
-    model: TabularModel, policies: dict[str, np.ndarray], deltas, n_mc: int, seed: int = 0, tol: float = 1e-13
+    model: TabularModel,
+    policies: dict[str, np.ndarray],
+    deltas,
+    n_mc: int,
+    seed: int = 0,
+    tol: float = 1e-13,
+    rel_halfwidth: float | None = None,
+    safety: float = 1.1,
+    max_mc: int = 200_000_000,
+    shift: float = SHIFT,
 ) -> pd.DataFrame:
     """One row per (policy, delta): the exact value ``V`` (scaled rewards, linear solve),
     the exact mixture likelihood (double sum) and its ratio to ``V`` against the
     theorem's ``1 - gamma/delta``, a Monte Carlo estimate with 95% Wilson interval
     (independent stream per row from ``SeedSequence([seed, row])``), and the original
-    identity ``V = p(R=1) / (1 - gamma)`` (eq. 8)."""
+    identity ``V = p(R=1) / (1 - gamma)`` (eq. 8).
+
+    Sample size: with ``rel_halfwidth`` None every row uses ``n_mc`` samples. Otherwise
+    ``n_mc`` samples are a pilot (stream ``SeedSequence([seed, row, 1])``, then discarded)
+    whose 95 % lower bound ``p0`` sets ``n = safety * samples_for_precision(p0, rel_halfwidth)``
+    (at most ``max_mc``) for the reported estimate, so that the half-width is about
+    ``rel_halfwidth`` of ``p`` without using the exact value. Power: ``mc_rejects_shift``
+    says whether the exact likelihoods at ``delta - shift`` and ``delta + shift`` (those
+    inside ``(gamma, 1)``) both fall outside the interval.
+    """
     deltas = [check_delta(model, d) for d in deltas]
     gamma = model.discount
     scaled = model.scaled_rewards()
@@ -238,8 +332,18 @@ def theorem1_table(
         orig = original_likelihood_exact(model, pol, tol=tol)
         for d in deltas:
             lik = mixture_likelihood_exact(model, pol, d, tol=tol)
-            mc = mixture_likelihood_mc(model, pol, d, n_mc, np.random.SeedSequence([int(seed), k]))
+            n = int(n_mc)
+            if rel_halfwidth is not None:
+                pilot = mixture_likelihood_mc(model, pol, d, n_mc, np.random.SeedSequence([int(seed), k, 1]))
+                p0 = max(pilot.ci_low, 1.0 / n_mc)  # a lower bound: errs towards more samples
+                n = min(int(max_mc), math.ceil(safety * samples_for_precision(min(p0, 0.5), rel_halfwidth)))
+            mc = mixture_likelihood_mc(model, pol, d, n, np.random.SeedSequence([int(seed), k]))
             k += 1
+            shifted = [
+                mixture_likelihood_exact(model, pol, d2, tol=tol).value
+                for d2 in (d - shift, d + shift)
+                if gamma < d2 < 1.0
+            ]
             ratio = lik.value / value
             expected = 1.0 - gamma / d
             rows.append(
@@ -259,9 +363,12 @@ def theorem1_table(
                     "mc_ci_low": mc.ci_low,
                     "mc_ci_high": mc.ci_high,
                     "mc_covers": bool(mc.ci_low <= lik.value <= mc.ci_high),
+                    "mc_rel_halfwidth": (mc.ci_high - mc.ci_low) / 2.0 / lik.value,
+                    "mc_rejects_shift": bool(shifted)
+                    and all(not mc.ci_low <= v <= mc.ci_high for v in shifted),
                     "original_likelihood": orig.value,
                     "original_identity_error": abs(value - orig.value / (1.0 - gamma)),
-                    "n_mc": int(n_mc),
+                    "n_mc": n,
                 }
             )
     return pd.DataFrame(rows, columns=list(THEOREM1_COLUMNS))

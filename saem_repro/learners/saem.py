@@ -32,11 +32,12 @@ import pandas as pd
 from saem_repro.errors import ArgumentError, check_int, check_real
 from saem_repro.evaluation.exact import FiniteHorizonEvaluator, make_value_function
 from saem_repro.learners.base import FunctionLearner, LearningResult
+from saem_repro.models.registry import default_delta
 from saem_repro.models.tabular import TabularModel
 from saem_repro.sampling.sampler import SaemSampler, iteration_key
 
 #: Default step-size schedule, chosen by the sweep recorded in paper_notes.md.
-DEFAULT_SCHEDULE = "constant:1"
+DEFAULT_SCHEDULE = "constant:0.7"
 
 
 # --------------------------------------------------------------------------------------
@@ -55,18 +56,25 @@ class StepSizes:
       that the SAEM convergence theorem (Delyon et al., 1999) assumes.
     * ``burnin:K,power:p`` -- ``alpha_k = 1`` for ``k <= K``, then ``(k - K + 1)**-p``: a
       burn-in of plain EM steps followed by a decaying, convergent schedule.
+    * ``offset:K,power:p`` -- ``alpha_k = ((k + K) / (1 + K))**-p``, i.e. ``(k + K)**-p``
+      rescaled so that ``alpha_1 = 1``: close to 1 for ``k << K``, then decaying like
+      ``k**-p`` (the SA conditions hold for ``p`` in (1/2, 1]); ``0 < alpha_k < 1`` for
+      every ``k >= 2``.
     """
 
     spec: str
     kind: str
     value: float
     burnin: int = 0
+    offset: int = 0
 
     def __call__(self, k: int) -> float:
         if k < 1:
             raise ValueError(f"step sizes are defined for k >= 1, got k={k}")
         if self.kind == "constant":
             return self.value
+        if self.offset:
+            return float(((k + self.offset) / (1.0 + self.offset)) ** -self.value)
         if k <= self.burnin:
             return 1.0
         return float((k - self.burnin + (1 if self.burnin else 0)) ** -self.value)
@@ -76,28 +84,39 @@ class StepSizes:
         """True when ``sum alpha_k = inf`` and ``sum alpha_k^2 < inf``."""
         return self.kind == "power" and 0.5 < self.value <= 1.0
 
+    @property
+    def smooths(self) -> bool:
+        """True when ``0 < alpha_k < 1`` for every ``k >= 2`` (Section 3's condition on SAEM;
+        ``alpha_1`` may be 1 because ``Q_0`` carries no information)."""
+        if self.kind == "constant":
+            return self.value < 1.0
+        return self.burnin <= 1
 
-_SPEC = re.compile(r"^(?:burnin:(?P<K>\d+),)?(?P<kind>constant|power):(?P<v>[0-9.eE+-]+)$")
+
+_SPEC = re.compile(r"^(?:(?P<prefix>burnin|offset):(?P<K>\d+),)?(?P<kind>constant|power):(?P<v>[0-9.eE+-]+)$")
 
 
 def parse_schedule(spec: str) -> StepSizes:
     """Parse a step-size spec (see :class:`StepSizes`); raises :class:`~saem_repro.errors.ArgumentError` naming it."""
     match = _SPEC.match(spec.strip())
     if not match:
-        raise ArgumentError(f"schedule {spec!r}: expected 'constant:c', 'power:p' or 'burnin:K,power:p'")
+        raise ArgumentError(
+            f"schedule {spec!r}: expected 'constant:c', 'power:p', 'burnin:K,power:p' or 'offset:K,power:p'"
+        )
     kind = match["kind"]
     try:
         value = float(match["v"])
     except ValueError:
         raise ArgumentError(f"schedule {spec!r}: {match['v']!r} is not a number") from None
-    burnin = int(match["K"] or 0)
+    burnin = int(match["K"] or 0) if match["prefix"] == "burnin" else 0
+    offset = int(match["K"] or 0) if match["prefix"] == "offset" else 0
     if kind == "constant" and not 0.0 < value <= 1.0:
         raise ArgumentError(f"schedule {spec!r}: constant step size must be in (0, 1]")
     if kind == "power" and not 0.0 < value <= 1.0:
         raise ArgumentError(f"schedule {spec!r}: power exponent must be in (0, 1]")
-    if burnin and kind != "power":
-        raise ArgumentError(f"schedule {spec!r}: a burn-in is followed by a power schedule")
-    return StepSizes(spec=spec.strip(), kind=kind, value=value, burnin=burnin)
+    if match["prefix"] and kind != "power":
+        raise ArgumentError(f"schedule {spec!r}: a {match['prefix']} is followed by a power schedule")
+    return StepSizes(spec=spec.strip(), kind=kind, value=value, burnin=burnin, offset=offset)
 
 
 # --------------------------------------------------------------------------------------
@@ -207,6 +226,9 @@ def run_saem(
     """Run SAEM (Section 5.2) from the uniform policy for ``iterations`` iterations.
 
     ``q0`` is the constant initial table ``Q_0``; with ``alpha_1 = 1`` it has no effect.
+    ``delta`` None means :func:`saem_repro.models.registry.default_delta` of the discount
+    (0.99 for ``gamma <= 0.99``, as the CLI and the workflow) for the ``"infinite"``
+    variant; the other variants ignore it.
     The run is a pure function of its arguments: iteration ``k`` draws its trajectories
     from the stream ``iteration_key(seed, k)``. ``eval_every = K`` evaluates (and gives a
     row of ``table`` to) only the iterates ``k`` with ``k % K == 0`` and the last one; the
@@ -254,6 +276,8 @@ def run_saem(
     eval_every = check_int("eval_every", eval_every, low=1)
     q0 = check_real("q0", q0, low=0.0)  # Q is a weighted count
     steps = parse_schedule(schedule)
+    if delta is None and variant == "infinite" and model.discount < 1.0:
+        delta = default_delta(model.discount)
     sampler = SaemSampler(model, variant=variant, delta=delta, horizon=horizon)
     if sampler.variant == "finite":  # the variant's own objective, eq. 32 (any gamma in [0, 1])
         value_of = FiniteHorizonEvaluator(model, sampler.horizon).value

@@ -2,17 +2,20 @@
 
 
 rule aggregate:
-    """Concatenate the runs; learning curves (mean, std, min, max over seeds) and final values."""
+    """Concatenate the runs; learning curves (mean, std, min, max over seeds) and final values
+    judged against results/reference_values.csv."""
     conda:
         "../envs/saem-repro.yaml"
     input:
         runs=run_targets(config),
+        references=f"{RESULTS}/reference_values.csv",
     output:
-        runs="results/runs_all.parquet",
-        curves="results/curves.csv",
-        final="results/final.csv",
+        runs=f"{RESULTS}/runs_all.parquet",
+        curves=f"{RESULTS}/curves.csv",
+        final=f"{RESULTS}/final.csv",
+        final_md=f"{RESULTS}/final.md",
     log:
-        "logs/aggregate.log",
+        f"{LOGS}/aggregate.log",
     threads: 1
     resources:
         mem_mb=2000,

@@ -3,20 +3,24 @@
 
 
 rule schedule_sweep:
-    """Step-size sweep (alpha_k schedules x m x 5 seeds) behind the default schedule."""
+    """Step-size sweep (alpha_k schedules x m x 20 seeds, with the alpha = 1 ablation)
+    behind the default schedule; CPU-heavy (about 10 CPU minutes), hence one thread."""
     conda:
         "../envs/saem-repro.yaml"
+    input:
+        references=f"{RESULTS}/reference_values.csv",
     output:
-        csv="results/schedule_sweep.csv",
-        md="results/schedule_sweep.md",
+        csv=f"{RESULTS}/schedule_sweep.csv",
+        zeros=f"{RESULTS}/schedule_sweep_zeros.csv",
+        md=f"{RESULTS}/schedule_sweep.md",
     params:
         out=lambda w, output: output.csv.removesuffix(".csv"),
     log:
-        "logs/schedule_sweep.log",
+        f"{LOGS}/schedule_sweep.log",
     threads: 1
     resources:
         mem_mb=2000,
         runtime=60,
     shell:
         "NUMBA_NUM_THREADS={threads} python workflow/scripts/schedule_sweep.py"
-        " --out {params.out} > {log} 2>&1"
+        " --references {input.references} --out {params.out} > {log} 2>&1"

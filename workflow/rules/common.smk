@@ -1,26 +1,31 @@
 # Shared definitions for the rules.
+from saem_repro.workflow_config import env_file, resolve_delta
 
-FIGURES = [
-    "fig1_chain",
-    "fig2_hallway",
-    "sample_size_chain",
-    "sample_size_hallway",
-]
-FIGURES = [f for f in FIGURES if f.split("_")[-1] in config["envs"]]
+ENVS = config["envs"]
+SEEDS = config["seeds"]
+
+# Fig. 1 needs the chain, Fig. 2 Hallway; every env gets its sample-size figure.
+FIGURES = (
+    (["fig1_chain"] if "chain" in ENVS else [])
+    + (["fig2_hallway"] if "hallway" in ENVS else [])
+    + [f"sample_size_{env}" for env in ENVS]
+)
 
 wildcard_constraints:
-    env="|".join(config["envs"]),
+    env="|".join(ENVS),
     m=r"\d+",
-    seed=r"\d+",
 
 
 def env_delta(env):
-    """The --delta argument of a run: a number, or gamma for the documented limit."""
-    from saem_repro.workflow_config import resolve_delta
-
-    return resolve_delta(env, config["envs"][env]["delta"])
+    """The --delta argument of a run: a number ('gamma' is the documented limit)."""
+    return resolve_delta(env, ENVS[env].get("delta"), ENVS[env])
 
 
 def env_source(env):
-    """What `saem-repro run --env` receives: the generated .pomdp for Hallway."""
-    return "data/hallway.pomdp" if env == "hallway" else env
+    """What the run script receives as --env: the .pomdp file, or the built-in name."""
+    return env_file(env, ENVS[env]) or env
+
+
+def model_files():
+    """Every .pomdp file the configured envs read."""
+    return sorted({f for f in (env_file(e, s) for e, s in ENVS.items()) if f is not None})

@@ -1,20 +1,43 @@
-# Figures, the Theorem 1 table and the claims summary.
+# Reference values, figures, the Theorem 1 table and the claims summary.
 
 
-rule figures:
-    """Fig. 1, Fig. 2 and the sample-size figures (PDF + PNG, one style file)."""
+rule reference_values:
+    """Chain V*(1) and uniform; for every POMDP the uniform policy, the best deterministic and
+    the best stochastic memoryless policy (model-based, saem_repro.planners.memoryless)."""
     conda:
         "../envs/saem-repro.yaml"
     input:
-        runs="results/runs_all.parquet",
-        curves="results/curves.csv",
+        models=model_files(),
     output:
-        expand("figures/{fig}.{ext}", fig=FIGURES, ext=("pdf", "png")),
+        f"{RESULTS}/reference_values.csv",
+    params:
+        envs={env: env_source(env) for env in ENVS},
+        reference=config["reference"],
+    log:
+        f"{LOGS}/reference_values.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    script:
+        "../scripts/reference_values.py"
+
+
+rule figures:
+    """Fig. 1, Fig. 2 (seeds figures.curve_seeds) and every env's sample-size figure (all seeds)."""
+    conda:
+        "../envs/saem-repro.yaml"
+    input:
+        runs=f"{RESULTS}/runs_all.parquet",
+        curves=f"{RESULTS}/curves.csv",
+        references=f"{RESULTS}/reference_values.csv",
+    output:
+        expand(f"{FIGDIR}/{{fig}}.{{ext}}", fig=FIGURES, ext=("pdf", "png")),
     params:
         figures=config["figures"],
-        envs=list(config["envs"]),
+        envs=list(ENVS),
     log:
-        "logs/figures.log",
+        f"{LOGS}/figures.log",
     threads: 1
     resources:
         mem_mb=2000,
@@ -23,51 +46,70 @@ rule figures:
         "../scripts/figures.py"
 
 
-rule theorem1:
-    """Theorem 1 check: exact and Monte Carlo mixture likelihood vs exact value."""
+rule theorem1_env:
+    """Theorem 1 check for one env: exact and Monte Carlo mixture likelihood vs exact value
+    (one job per env, so Hallway's long Monte Carlo column runs beside the chain's runs)."""
     conda:
         "../envs/saem-repro.yaml"
     input:
-        model=["data/hallway.pomdp"] if "hallway" in config["envs"] else [],
-        policies=[
-            f"results/runs/{env}/m{config['theorem1']['learned_m']}/seed{config['seeds'][0]}.policy.csv"
-            for env in config["theorem1"]["deltas"]
-        ],
+        models=lambda w: [f] if (f := env_file(w.env, ENVS[w.env])) else [],
+        policy=f"{RESULTS}/runs/{{env}}/m{config['theorem1']['learned_m']}/seed{SEEDS[0]}.policy.csv",
     output:
-        csv="results/theorem1.csv",
-        md="results/theorem1.md",
-        tex="results/theorem1.tex",
+        f"{RESULTS}/theorem1/{{env}}.csv",
     params:
-        deltas=config["theorem1"]["deltas"],
+        source=lambda w: env_source(w.env),
+        deltas=lambda w: config["theorem1"]["deltas"][w.env],
         n_random=config["theorem1"]["n_random"],
         n_mc=config["theorem1"]["n_mc"],
+        rel_halfwidth=config["theorem1"].get("rel_halfwidth"),
         seed=config["theorem1"]["seed"],
     log:
-        "logs/theorem1.log",
+        f"{LOGS}/theorem1_{{env}}.log",
     threads: 1
     resources:
         mem_mb=2000,
-        runtime=10,
+        runtime=20,
     script:
         "../scripts/theorem1.py"
 
 
-rule summary:
-    """Each claim of Section 6 with our measured figure and a verdict."""
+rule theorem1:
+    """The Theorem 1 table of every configured env (csv, markdown, LaTeX)."""
     conda:
         "../envs/saem-repro.yaml"
     input:
-        runs="results/runs_all.parquet",
-        final="results/final.csv",
-        theorem1="results/theorem1.csv",
-        model=["data/hallway.pomdp"] if "hallway" in config["envs"] else [],
+        expand(f"{RESULTS}/theorem1/{{env}}.csv", env=list(config["theorem1"]["deltas"])),
     output:
-        "results/summary.md",
+        csv=f"{RESULTS}/theorem1.csv",
+        md=f"{RESULTS}/theorem1.md",
+        tex=f"{RESULTS}/theorem1.tex",
+    log:
+        f"{LOGS}/theorem1.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../scripts/theorem1_table.py"
+
+
+rule summary:
+    """Each claim of Section 6: criterion fixed in advance, counts, Wilson 95 % interval, verdict."""
+    conda:
+        "../envs/saem-repro.yaml"
+    input:
+        runs=f"{RESULTS}/runs_all.parquet",
+        final=f"{RESULTS}/final.csv",
+        theorem1=f"{RESULTS}/theorem1.csv",
+        references=f"{RESULTS}/reference_values.csv",
+    output:
+        csv=f"{RESULTS}/claims.csv",
+        md=f"{RESULTS}/summary.md",
     params:
         figures=config["figures"],
-        profile=config.get("profile", "default"),
+        profile=PROFILE,
     log:
-        "logs/summary.log",
+        f"{LOGS}/summary.log",
     threads: 1
     resources:
         mem_mb=2000,

@@ -1,37 +1,38 @@
-# One SAEM run per (env, m, seed).
+# The SAEM runs: one job per (env, m) runs every seed (results stay one file per seed).
 
 
 rule run:
-    """A single SAEM run: exact value of every iterate, env steps and wall time."""
+    """SAEM runs for every seed: exact value of every iterate, env steps and wall time."""
     conda:
         "../envs/saem-repro.yaml"
     input:
-        model=lambda w: ["data/hallway.pomdp"] if w.env == "hallway" else [],
-        jit="results/jit/compile.tsv",
+        model=lambda w: [f] if (f := env_file(w.env, ENVS[w.env])) else [],
+        jit=f"{RESULTS}/jit/compile.tsv",
     output:
-        table="results/runs/{env}/m{m}/seed{seed}.parquet",
-        policy="results/runs/{env}/m{m}/seed{seed}.policy.csv",
+        tables=expand(f"{RESULTS}/runs/{{{{env}}}}/m{{{{m}}}}/seed{{seed}}.parquet", seed=SEEDS),
+        policies=expand(f"{RESULTS}/runs/{{{{env}}}}/m{{{{m}}}}/seed{{seed}}.policy.csv", seed=SEEDS),
     log:
-        "logs/runs/{env}/m{m}/seed{seed}.log",
+        f"{LOGS}/runs/{{env}}/m{{m}}.log",
     benchmark:
-        "logs/benchmarks/runs/{env}/m{m}/seed{seed}.tsv"
+        f"{LOGS}/benchmarks/runs/{{env}}/m{{m}}.tsv"
     params:
         source=lambda w: env_source(w.env),
         delta=lambda w: env_delta(w.env),
-        iterations=lambda w: config["envs"][w.env]["iterations"],
+        iterations=lambda w: ENVS[w.env]["iterations"],
+        seeds=" ".join(str(s) for s in SEEDS),
         schedule=config["saem"]["schedule"],
         variant=config["saem"].get("variant", "infinite"),
         horizon=(
             f"--horizon {config['saem']['horizon']}" if "horizon" in config["saem"] else ""
         ),
         q0=config["saem"].get("q0", 0.0),
+        out_dir=lambda w: f"{RESULTS}/runs/{w.env}/m{w.m}",
     threads: 1
     resources:
         mem_mb=config.get("resources", {}).get("run_mem_mb", 1000),
         runtime=config.get("resources", {}).get("run_runtime_min", 20),
     shell:
-        "NUMBA_NUM_THREADS={threads} python -m saem_repro run --env {params.source}"
-        " --m {wildcards.m} --seed {wildcards.seed} --iterations {params.iterations}"
+        "NUMBA_NUM_THREADS={threads} python workflow/scripts/run_seeds.py --env {params.source}"
+        " --label {wildcards.env} --m {wildcards.m} --seeds {params.seeds} --iterations {params.iterations}"
         " --delta {params.delta} --schedule '{params.schedule}' --variant {params.variant}"
-        " {params.horizon} --q0 {params.q0} --label {wildcards.env}"
-        " --out {output.table} --policy-out {output.policy} --no-progress > {log} 2>&1"
+        " {params.horizon} --q0 {params.q0} --out-dir {params.out_dir} > {log} 2>&1"

@@ -1,27 +1,29 @@
-"""Snakemake script: concatenate runs, write learning curves and the final-value table."""
+"""Snakemake script: concatenate runs, write learning curves and the final-value tables."""
 
 import sys
 
-from saem_repro.analysis.aggregate import best_found, final_values, learning_curves, load_runs
-from saem_repro.io import atomic_path
-from saem_repro.models import chain
-from saem_repro.planners.mdp import optimal_mdp
+import pandas as pd
+
+from saem_repro.analysis.aggregate import final_markdown, final_values, learning_curves, load_runs
+from saem_repro.analysis.references import best_reference
+from saem_repro.io import atomic_path, write_text_atomic
 
 sm = snakemake  # noqa: F821 (injected by Snakemake)
 sys.stderr = open(sm.log[0], "w")
 
 runs = load_runs(sm.input.runs)
+references = pd.read_csv(sm.input.references)
 best = {}
 for env in runs["env"].unique():
-    if env == "chain":
-        v_star, _ = optimal_mdp(chain())
-        best[env] = (float(v_star[0]), "V*(1), exact policy iteration")
-    else:
-        best[env] = (best_found(runs, env), "best final value over this workflow's runs")
+    value, name = best_reference(references, env)
+    method = references[(references["env"] == env) & (references["reference"] == name)]["method"].iloc[0]
+    best[env] = (value, f"{name}: {method}")
 
 with atomic_path(sm.output.runs) as tmp:
     runs.to_parquet(tmp, index=False)
 with atomic_path(sm.output.curves) as tmp:
     learning_curves(runs).to_csv(tmp, index=False, float_format="%.17g")
+final = final_values(runs, best)
 with atomic_path(sm.output.final) as tmp:
-    final_values(runs, best).to_csv(tmp, index=False, float_format="%.10g")
+    final.to_csv(tmp, index=False, float_format="%.10g")
+write_text_atomic(sm.output.final_md, final_markdown(final, references))

@@ -1,0 +1,96 @@
+"""Model-based optimisation of memoryless policies (saem_repro.planners.memoryless)."""
+
+import numpy as np
+import pytest
+
+from saem_repro.evaluation.exact import MemorylessEvaluator
+from saem_repro.learners.saem import run_saem
+from saem_repro.models import chain, hallway
+from saem_repro.planners.mdp import optimal_mdp
+from saem_repro.planners.memoryless import (
+    MemorylessGradient,
+    best_deterministic_memoryless,
+    best_stochastic_memoryless,
+    softmax_policy,
+)
+from tests.conftest import random_model
+
+
+def _models():
+    return {
+        "mdp": random_model(1, S=5, A=3),
+        "state": random_model(2, S=6, A=3, n_obs=4, action_dependent_O=False),
+        "state_action": random_model(3, S=6, A=3, n_obs=4, action_dependent_O=True),
+        "hallway": hallway(),
+    }
+
+
+@pytest.mark.parametrize("kind", ["mdp", "state", "state_action", "hallway"])
+def test_gradient_matches_finite_differences(kind):
+    model = _models()[kind]
+    grad = MemorylessGradient(model)
+    assert grad.reduction == ("state" if kind == "hallway" else kind)
+    rng = np.random.default_rng(7)
+    theta = rng.standard_normal((model.n_policy_inputs, model.n_actions))
+    v, g = grad.softmax_value_and_gradient(theta)
+    assert v == pytest.approx(MemorylessEvaluator(model).value(softmax_policy(theta)), rel=1e-12)
+    for _ in range(3):
+        d = rng.standard_normal(theta.shape)
+        eps = 1e-5
+        fd = (
+            grad.softmax_value_and_gradient(theta + eps * d)[0]
+            - grad.softmax_value_and_gradient(theta - eps * d)[0]
+        ) / (2 * eps)
+        assert float(np.sum(g * d)) == pytest.approx(fd, rel=1e-6, abs=1e-10)
+    # and the gradient in policy space, one entry at a time (the direction leaves the simplex,
+    # which is fine: V is a rational function of the table, defined off the simplex too)
+    pi = softmax_policy(theta)
+    _, G = grad.value_and_gradient(pi)
+    o, a = model.n_policy_inputs - 1, 0
+    step = np.zeros_like(pi)
+    step[o, a] = 1e-6
+    fd = (grad._value_unchecked(pi + step) - grad._value_unchecked(pi - step)) / 2e-6
+    assert G[o, a] == pytest.approx(fd, rel=1e-5, abs=1e-10)
+
+
+def test_chain_memoryless_optimum_is_the_mdp_optimum():
+    model = chain()
+    v_star = float(model.start @ optimal_mdp(model)[0])
+    search = best_stochastic_memoryless(model, n_restarts=3, seed=0)
+    assert search.best <= v_star + 1e-9
+    assert search.best == pytest.approx(v_star, rel=1e-4)
+    det = best_deterministic_memoryless(model, n_starts=3, seed=0)
+    assert det.best == pytest.approx(v_star, rel=1e-12)
+
+
+def test_hallway_optimum_dominates_deterministic_runs_and_random_policies():
+    model = hallway()
+    stoch = best_stochastic_memoryless(model, n_restarts=12, seed=0)
+    det = best_deterministic_memoryless(model, n_starts=3, seed=0)
+    value_of = MemorylessEvaluator(model).value
+    assert stoch.best == pytest.approx(value_of(stoch.policy), rel=1e-12)
+    assert stoch.best >= det.best - 1e-12
+    assert stoch.values.min() <= stoch.median <= stoch.best
+    # a deterministic local optimum: no single-observation change improves it
+    pol = det.policy(model.n_actions)
+    for o in range(model.n_policy_inputs):
+        for a in range(model.n_actions):
+            trial = pol.copy()
+            trial[o] = 0.0
+            trial[o, a] = 1.0
+            assert value_of(trial) <= det.best + 1e-12
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        assert value_of(rng.dirichlet(np.ones(model.n_actions), size=model.n_policy_inputs)) < stoch.best
+    run = run_saem(model, 1000, 30, seed=0, delta=0.99)
+    assert run.table["value"].max() <= stoch.best
+
+
+def test_bad_arguments():
+    model = chain()
+    with pytest.raises(ValueError, match="n_restarts"):
+        best_stochastic_memoryless(model, n_restarts=0)
+    with pytest.raises(ValueError, match="n_starts"):
+        best_deterministic_memoryless(model, n_starts=0)
+    with pytest.raises(ValueError, match="shape"):
+        MemorylessGradient(model).value_and_gradient(np.ones((2, 2)) / 2)
