@@ -143,7 +143,13 @@ def envelope(pattern: scipy.sparse.spmatrix) -> int:
     return int(np.sum(np.arange(n) - low))
 
 
-def choose_solver(n: int, nnz: int, pattern: scipy.sparse.spmatrix | None = None, lift: float = 1.0) -> str:
+def choose_solver(
+    n: int,
+    nnz: int,
+    pattern: scipy.sparse.spmatrix | None = None,
+    lift: float = 1.0,
+    small_dense: bool = True,
+) -> str:
     """``"dense"``, ``"direct"`` or ``"iterative"`` for a system of ``n`` unknowns.
 
     Dense LAPACK for at most :data:`DENSE_MAX_UNKNOWNS` unknowns, or up to four times that
@@ -156,9 +162,13 @@ def choose_solver(n: int, nnz: int, pattern: scipy.sparse.spmatrix | None = None
     BiCGSTAB otherwise (expander-like random structure, where SuperLU's fill makes a
     4000-unknown solve take 10 s while BiCGSTAB converges in ~17 iterations). The choice
     depends only on the model, never on timings, so results are a pure function of the
-    inputs.
+    inputs. ``small_dense=False`` drops the small-size rule (for
+    :class:`SparseMemorylessEvaluator`, whose sparse solves beat LAPACK already at a few
+    hundred sparse unknowns and which has no earlier dense results to keep).
     """
-    if n <= DENSE_MAX_UNKNOWNS or (nnz >= DENSE_MIN_DENSITY * n * n and n <= 4 * DENSE_MAX_UNKNOWNS):
+    if (small_dense and n <= DENSE_MAX_UNKNOWNS) or (
+        nnz >= DENSE_MIN_DENSITY * n * n and n <= 4 * DENSE_MAX_UNKNOWNS
+    ):
         return "dense"
     if pattern is None:
         return "direct"
@@ -335,10 +345,8 @@ class SparseMemorylessEvaluator:
         # K has sum_s #rows(s) * sum_u nnz(P[u][s, :]) entries.
         nnz = int(n_rows @ sum(np.diff(p.indptr) for p in self._P))
         if solver == "auto":
-            solver = choose_solver(n, nnz)
-            if solver != "dense":
-                # Fill is decided by the state graph: unknowns of a state are numbered together.
-                solver = choose_solver(n, nnz, sum(abs(p) for p in self._P), lift=n / S)
+            # Fill is estimated on the state graph: the unknowns of a state are numbered together.
+            solver = choose_solver(n, nnz, sum(abs(p) for p in self._P), lift=n / S, small_dense=False)
         self.solver = solver
         if solver == "iterative":
             # Matrix-free: (K x)_j = sum_u' w[j, u'] (P[u'] x[col[u']])[state(j)], O(A nnz(P) + A n).
