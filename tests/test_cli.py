@@ -288,3 +288,12 @@ def test_eval_every_option(tmp_path, capsys):
     assert main([*args, "--eval-every", "0"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--eval-every" in err and not out.exists()
+
+
+def test_uppercase_pomdp_suffix_is_a_file_env(tmp_path):
+    """pomdp-solve names its examples *.POMDP."""
+    from saem_repro.models import load_env
+
+    path = tmp_path / "UNDISCOUNTED.POMDP"
+    path.write_text(UNDISCOUNTED)
+    assert load_env(str(path)).discount == 1.0

@@ -171,7 +171,7 @@ def load_env(env: str | Path) -> TabularModel:
     if str(env) in EXPERIMENTS:
         return EXPERIMENTS[str(env)].build()
     path = Path(env)
-    if path.suffix != ".pomdp":
+    if path.suffix.lower() != ".pomdp":  # pomdp-solve's examples are named *.POMDP
         raise ArgumentError(
             f"unknown env {str(env)!r}: expected one of {', '.join(ENV_NAMES)} or a .pomdp file"
         )
