@@ -1121,11 +1121,14 @@ def _sawtooth_run(sm: SparseModel, pts, Q, max_sweeps: int, deadline=None, tol: 
     corner = Q.max(axis=1)
     ptr, idx = _csr_support(pts)
     ka = _kernel_args_no_ao(sm)
+    sweep_time = 0.0
     for k in range(max_sweeps):
-        if deadline is not None and k > 0 and time.perf_counter() > deadline:
+        if deadline is not None and k > 0 and time.perf_counter() + sweep_time > deadline:
             break
         before = values.copy()
+        ts = time.perf_counter()
         _sawtooth_sweeps(pts, ptr, idx, values, corner, Q, 1, 0.0, *ka)
+        sweep_time = time.perf_counter() - ts
         corner = np.minimum(corner, values[: sm.S])
         if np.max(before - values) <= tol * max(1.0, float(np.abs(values).max())):
             break
@@ -1281,7 +1284,8 @@ def perseus(
     model : TabularModel
         Any POMDP (an MDP is solved as a POMDP that observes its state).
     seconds, stages : float, int
-        Budget. Time includes belief collection and the upper bound.
+        Budget. Time includes belief collection and the upper bound. Stages also stop
+        early once a stage returns exactly its input set (converged).
     n_beliefs : int
         Size of the belief set (:func:`collect_beliefs`), unless ``beliefs`` (n, S) is given.
     seed : int
@@ -1323,6 +1327,7 @@ def perseus(
     upper = bounds_at_start(model, None, Q)
     stage = 0
     last_stage_time = 0.0
+    prev = None
     while True:
         elapsed = time.perf_counter() - t0
         if stages is not None and stage >= stages:
@@ -1353,6 +1358,8 @@ def perseus(
         else:
             vecs, acts = new, new_act
         vecs = np.ascontiguousarray(vecs)
+        converged = prev is not None and prev.shape == vecs.shape and np.array_equal(prev, vecs)
+        prev = vecs
         stage += 1
         last_stage_time = time.perf_counter() - ts
         lb = bounds_at_start(model, vecs)
@@ -1369,6 +1376,8 @@ def perseus(
         trace.append(row)
         if progress is not None:
             progress(row)
+        if converged:
+            break  # the stage reproduced its input: every further stage would too
     pts = np.vstack([np.eye(sm.S), extra, B[: check_int("upper_points", upper_points, low=0)]])
     deadline = None if seconds is None else t0 + seconds
     ub_vals, corner = _sawtooth_run(sm, pts, Q, check_int("upper_sweeps", upper_sweeps, low=0), deadline)
@@ -1484,6 +1493,8 @@ def warm_perseus_kernels() -> None:
     _evaluate_graph(new.copy(), new_act, succ, 1e-6, 10, *_graph_args(sm))
     _backup_many(B, vecs, *ka)
     fast_informed_bound(sm, max_sweeps=2)
+    sawtooth_upper_bound(sm, B, max_sweeps=1)
+    sawtooth_at(B, B, np.zeros(2), np.zeros(2), np.zeros((2, 3)))
     simulate_greedy(m, vecs, acts, n_episodes=2, horizon=2)
     _WARM = True
 
