@@ -62,7 +62,16 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
 
 
 def write_policy_csv(model, policy, path) -> None:
-    """A policy table as tidy csv: input (state or observation name), action, probability."""
+    """A policy table as tidy csv: input (state or observation name), action, probability.
+
+    Parameters
+    ----------
+    model : TabularModel
+        Supplies the input and action names.
+    policy : numpy.ndarray, shape (model.n_policy_inputs, model.n_actions)
+    path : path-like
+        Written atomically, floats with 17 significant digits (exact round trip).
+    """
     import pandas as pd
 
     inputs = model.observation_names if model.is_pomdp else model.state_names

@@ -42,6 +42,25 @@ def optimal_mdp(
     of that greedy policy (one linear solve), hence within ``tol`` of ``V*``.
 
     For a POMDP model this solves the underlying fully observable MDP.
+
+    Parameters
+    ----------
+    model : TabularModel
+        Needs ``gamma < 1``.
+    method : {"policy_iteration", "value_iteration"}
+    rewards : array_like, shape (A, S, S), optional
+        Replaces ``model.R``.
+    tol : float
+        Target accuracy of ``value_iteration``.
+    max_iter : int
+        Iteration limit of either method.
+
+    Returns
+    -------
+    V : numpy.ndarray, shape (S,)
+        ``V*`` (the exact value of the returned policy).
+    policy : numpy.ndarray, shape (S, A)
+        A deterministic optimal policy (one-hot rows).
     """
     require_discounted(model, "optimal_mdp")
     gamma = model.discount
