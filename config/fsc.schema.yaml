@@ -18,6 +18,7 @@ properties:
       required: [source, nodes, iterations]
       properties:
         source: {type: string}
+        seeds: {type: integer, minimum: 1}
         nodes: {type: array, minItems: 1, items: {type: integer, minimum: 1}}
         iterations:
           type: object

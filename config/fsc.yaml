@@ -16,6 +16,7 @@ envs:
     source: "{shared}/Hallway2.pomdp"   # reference data (SAEM_REPRO_SHARED_DATA); skipped when absent
     nodes: [1, 4, 8]
     iterations: {1000: 200}
+    seeds: 5           # fewer than Hallway's 20: the 2-core machine's 20-minute budget
 gradient:             # exact-gradient reference (Adam on softmax logits)
   restarts: 4
   steps: 2000
@@ -25,4 +26,4 @@ gradient:             # exact-gradient reference (Adam on softmax logits)
 extra:                # further cells: symmetry-breaking ablation, long runs
   - {env: hallway, nodes: [4], m: 1000, iterations: 200, seeds: 5,
      inits: ["uniform", "dirichlet:0.3", "dirichlet-all:1", "split:1"]}
-  - {env: hallway, nodes: [4, 16], m: 1000, iterations: 1000, seeds: 3, inits: ["dirichlet:1", "split:1"]}
+  - {env: hallway, nodes: [4, 16], m: 1000, iterations: 1000, seeds: 2, inits: ["dirichlet:1", "split:1"]}

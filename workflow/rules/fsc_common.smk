@@ -45,7 +45,7 @@ def _fsc_cells():
     for env, spec in FSC_ENVS.items():
         for n in spec["nodes"]:
             for m, its in spec["iterations"].items():
-                cells[(env, _slug(FSC["init"]), n, int(m), its)] = FSC["seeds"]
+                cells[(env, _slug(FSC["init"]), n, int(m), its)] = spec.get("seeds", FSC["seeds"])
     for group in FSC.get("extra", []):
         if group["env"] not in FSC_ENVS:
             continue
