@@ -214,6 +214,14 @@ def test_lower_bound_above_memoryless_policies():
     rng = np.random.default_rng(0)
     values = [ev.value(hw.uniform_policy())]
     values += [ev.value(np.eye(5)[rng.integers(5, size=21)]) for _ in range(20)]
+    # A few rounds of greedy improvement on W[s, u] weighted by P(s, o) under the start
+    # distribution give a memoryless policy far better than random ones (0.61 here).
+    weight = hw.start[:, None] * hw.O[0] + hw.O[0] / hw.n_states
+    policy = hw.uniform_policy()
+    for _ in range(10):
+        policy = np.eye(5)[np.argmax(weight.T @ ev.action_values(policy), axis=1)]
+        values.append(ev.value(policy))
+    assert max(values) > 0.5  # the comparison has teeth
     res = ps.perseus(hw, stages=8, n_beliefs=400, seed=0, upper_sweeps=0)
     assert res.lower_bound["o0"] >= max(values)
 

@@ -1284,8 +1284,7 @@ def perseus(
     model : TabularModel
         Any POMDP (an MDP is solved as a POMDP that observes its state).
     seconds, stages : float, int
-        Budget. Time includes belief collection and the upper bound. Stages also stop
-        early once a stage returns exactly its input set (converged).
+        Budget. Time includes belief collection and the upper bound.
     n_beliefs : int
         Size of the belief set (:func:`collect_beliefs`), unless ``beliefs`` (n, S) is given.
     seed : int
@@ -1327,7 +1326,6 @@ def perseus(
     upper = bounds_at_start(model, None, Q)
     stage = 0
     last_stage_time = 0.0
-    prev = None
     while True:
         elapsed = time.perf_counter() - t0
         if stages is not None and stage >= stages:
@@ -1358,8 +1356,6 @@ def perseus(
         else:
             vecs, acts = new, new_act
         vecs = np.ascontiguousarray(vecs)
-        converged = prev is not None and prev.shape == vecs.shape and np.array_equal(prev, vecs)
-        prev = vecs
         stage += 1
         last_stage_time = time.perf_counter() - ts
         lb = bounds_at_start(model, vecs)
@@ -1376,8 +1372,6 @@ def perseus(
         trace.append(row)
         if progress is not None:
             progress(row)
-        if converged:
-            break  # the stage reproduced its input: every further stage would too
     pts = np.vstack([np.eye(sm.S), extra, B[: check_int("upper_points", upper_points, low=0)]])
     deadline = None if seconds is None else t0 + seconds
     ub_vals, corner = _sawtooth_run(sm, pts, Q, check_int("upper_sweeps", upper_sweeps, low=0), deadline)
