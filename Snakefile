@@ -38,6 +38,7 @@ include: "workflow/rules/aggregate.smk"
 include: "workflow/rules/report.smk"
 include: "workflow/rules/analysis.smk"
 include: "workflow/rules/fsc.smk"
+include: "workflow/rules/beyond.smk"
 
 
 rule all:

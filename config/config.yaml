@@ -46,3 +46,31 @@ reference:
 resources:
   run_mem_mb: 1000
   run_runtime_min: 20
+
+# Issue 11 (`snakemake --cores 2 beyond`): model-free baselines and SAEM ablations.
+beyond:
+  seeds: 20                      # reported seeds 0..19
+  tune_seeds: [1000, 1001, 1002] # disjoint from the reported seeds
+  budget: 10000000               # env steps per reported run
+  tune_budget: 10000000
+  score_steps: [100000, 1000000, 10000000]
+  report_steps: [100000, 1000000, 10000000]
+  algos: [saem, mc_egreedy, mc_softmax, qlearning, sarsa_lambda, reinforce]
+  envs:
+    chain: {delta: gamma}
+    hallway: {delta: 0.99}
+  grids:
+    saem: {m: [10, 100, 1000]}
+    mc_egreedy: {eps: [0.05, 0.2], alpha: [0.0, 0.01, 0.1]}
+    mc_softmax: {tau: [0.01, 0.1, 1.0], alpha: [0.0, 0.05]}
+    qlearning: {eps: [0.05, 0.2], alpha: [0.01, 0.05, 0.2]}
+    sarsa_lambda: {eps: [0.05, 0.2], alpha: [0.02, 0.1], lam: [0.5, 0.9, 1.0]}
+    reinforce: {alpha: [0.001, 0.01, 0.1, 1.0], beta: [0.01, 0.1]}
+  ablations:
+    m: {chain: 50, hallway: 1000}
+    budget: 10000000
+    terminal_envs: [chain, hallway]
+    deltas: [0.96, 0.97, 0.98, 0.99, 0.995]
+    horizons: [50, 100, 200, 500]
+    exact_em_iterations: {chain: 300, hallway: 100}
+    exact_em_ms: [10, 100, 1000]

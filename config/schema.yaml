@@ -101,6 +101,70 @@ properties:
       restarts: {type: integer, minimum: 1, description: "random restarts of the exact-gradient ascent"}
       det_starts: {type: integer, minimum: 1, description: "starts of the deterministic local search"}
       seed: {type: integer, minimum: 0}
+  beyond:
+    type: object
+    description: Issue 11 (snakemake --cores 2 beyond) -- baselines and SAEM ablations.
+    additionalProperties: false
+    required: [seeds, tune_seeds, budget, tune_budget, score_steps, report_steps, algos, envs, grids, ablations]
+    properties:
+      seeds: {type: integer, minimum: 2, description: "Reported seeds 0..seeds-1."}
+      tune_seeds:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: integer, minimum: 0}
+      budget: {type: integer, minimum: 1000}
+      tune_budget: {type: integer, minimum: 1000}
+      score_steps: {type: array, minItems: 1, items: {type: integer, minimum: 1}}
+      report_steps: {type: array, minItems: 1, items: {type: integer, minimum: 1}}
+      algos:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {enum: [saem, mc_egreedy, mc_softmax, qlearning, sarsa_lambda, reinforce]}
+      envs:
+        type: object
+        minProperties: 1
+        propertyNames: {enum: [chain, hallway]}
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          required: [delta]
+          properties:
+            delta:
+              oneOf:
+                - {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+                - {const: gamma}
+      grids:
+        type: object
+        additionalProperties:
+          type: object
+          minProperties: 1
+          additionalProperties:
+            type: array
+            minItems: 1
+            items: {type: number, minimum: 0}
+      reference_values: {type: string}
+      solver: {type: string}
+      ablations:
+        type: object
+        additionalProperties: false
+        required: [m, budget, terminal_envs, deltas, horizons, exact_em_iterations, exact_em_ms]
+        properties:
+          m:
+            type: object
+            additionalProperties: {type: integer, minimum: 1}
+          budget: {type: integer, minimum: 1000}
+          terminal_envs: {type: array, items: {enum: [chain, hallway]}}
+          deltas:
+            type: array
+            minItems: 1
+            items: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+          horizons: {type: array, minItems: 1, items: {type: integer, minimum: 1}}
+          exact_em_iterations:
+            type: object
+            additionalProperties: {type: integer, minimum: 1}
+          exact_em_ms: {type: array, minItems: 1, items: {type: integer, minimum: 1}}
   resources:
     type: object
     additionalProperties: false

@@ -1,0 +1,28 @@
+# A small configuration of `snakemake --cores 2 beyond` for the test suite (tests/test_beyond.py):
+# snakemake --cores 2 --configfile config/beyond_quick.yaml beyond
+beyond:
+  seeds: 2
+  tune_seeds: [100]
+  budget: 20000
+  tune_budget: 20000
+  score_steps: [10000, 20000]
+  report_steps: [10000, 20000]
+  algos: [saem, qlearning, reinforce]
+  envs:
+    chain: {delta: gamma}
+    hallway: {delta: 0.99}
+  grids:
+    saem: {m: [10, 50]}
+    mc_egreedy: {eps: [0.1], alpha: [0.0]}
+    mc_softmax: {tau: [0.1], alpha: [0.0]}
+    qlearning: {eps: [0.05, 0.2], alpha: [0.1]}
+    sarsa_lambda: {eps: [0.1], alpha: [0.1], lam: [0.9]}
+    reinforce: {alpha: [0.01, 0.1], beta: [0.1]}
+  ablations:
+    m: {chain: 10, hallway: 20}
+    budget: 20000
+    terminal_envs: [chain]
+    deltas: [0.96, 0.99]
+    horizons: [50, 100]
+    exact_em_iterations: {chain: 3, hallway: 2}
+    exact_em_ms: [10]

@@ -1,0 +1,110 @@
+# Issue 11: model-free baselines on SAEM's axes and the paper's statements as ablations.
+# Run: snakemake --cores 2 beyond   (configuration: the `beyond:` section of the config)
+import json
+
+from snakemake.exceptions import WorkflowError
+
+BEYOND = config.get("beyond", {})
+BEYOND_JSON = json.dumps(BEYOND, sort_keys=True)
+BEYOND_ENVS = list(BEYOND.get("envs", {}))
+BEYOND_ALGOS = list(BEYOND.get("algos", []))
+BEYOND_ABL = BEYOND.get("ablations", {})
+BEYOND_TERMINAL_ENVS = BEYOND_ABL.get("terminal_envs", [])
+BEYOND_EXACT_ENVS = list(BEYOND_ABL.get("exact_em_iterations", {}))
+
+if BEYOND:
+    from saem_repro.analysis.beyond import reported_seeds
+
+    try:
+        reported_seeds(BEYOND)  # tuning seeds must be disjoint from the reported ones
+    except ValueError as exc:
+        raise WorkflowError(f"config: {exc}") from None
+
+
+wildcard_constraints:
+    algo="[a-z_]+",
+    benv="[a-z]+",
+
+
+rule beyond_learners:
+    """Tune one algorithm on tuning seeds, then run it on the reported seeds."""
+    input:
+        jit="results/jit/compile.tsv",
+    output:
+        tune="results/beyond/tune/{benv}/{algo}.csv",
+        runs="results/beyond/runs/{benv}/{algo}.parquet",
+    log:
+        "logs/beyond/learners/{benv}/{algo}.log",
+    benchmark:
+        "logs/benchmarks/beyond/learners/{benv}/{algo}.tsv"
+    params:
+        python=PYTHON,
+        cfg=BEYOND_JSON,
+    threads: 1
+    shell:
+        "NUMBA_NUM_THREADS={threads} {params.python} workflow/scripts/beyond_learners.py"
+        " --env {wildcards.benv} --algo {wildcards.algo} --config-json '{params.cfg}'"
+        " --tune-out {output.tune} --runs-out {output.runs} > {log} 2>&1"
+
+
+rule beyond_ablation:
+    """One SAEM ablation (terminal / delta / horizon / exact_em) on one env."""
+    input:
+        jit="results/jit/compile.tsv",
+    output:
+        runs="results/beyond/ablations/{what}_{benv}.parquet",
+        footnote="results/beyond/ablations/{what}_{benv}.footnote.csv",
+    wildcard_constraints:
+        what="terminal|delta|horizon|exact_em",
+    log:
+        "logs/beyond/ablations/{what}_{benv}.log",
+    benchmark:
+        "logs/benchmarks/beyond/ablations/{what}_{benv}.tsv"
+    params:
+        python=PYTHON,
+        cfg=BEYOND_JSON,
+    threads: 1
+    shell:
+        "NUMBA_NUM_THREADS={threads} {params.python} workflow/scripts/beyond_ablations.py {wildcards.what}"
+        " --env {wildcards.benv} --config-json '{params.cfg}' --out {output.runs}"
+        " --footnote-out {output.footnote} > {log} 2>&1"
+
+
+BEYOND_TABLES = ["baselines", "tuning", "terminal", "deltas", "horizons", "exact_em", "footnote"]
+BEYOND_FIGURES = ["learners", "ablations"]
+
+
+rule beyond_report:
+    """Tables, results/beyond.md and the figures of issue 11."""
+    input:
+        learners=expand("results/beyond/runs/{benv}/{algo}.parquet", benv=BEYOND_ENVS, algo=BEYOND_ALGOS),
+        tuning=expand("results/beyond/tune/{benv}/{algo}.csv", benv=BEYOND_ENVS, algo=BEYOND_ALGOS),
+        terminal=expand("results/beyond/ablations/terminal_{benv}.parquet", benv=BEYOND_TERMINAL_ENVS),
+        delta="results/beyond/ablations/delta_hallway.parquet",
+        horizon="results/beyond/ablations/horizon_chain.parquet",
+        exact=expand("results/beyond/ablations/exact_em_{benv}.parquet", benv=BEYOND_EXACT_ENVS),
+        footnote=expand("results/beyond/ablations/exact_em_{benv}.footnote.csv", benv=BEYOND_EXACT_ENVS),
+    output:
+        tables=expand("results/beyond/{t}.csv", t=BEYOND_TABLES),
+        md="results/beyond.md",
+        figures=expand("figures/beyond/{f}.{ext}", f=BEYOND_FIGURES, ext=("pdf", "png")),
+    log:
+        "logs/beyond/report.log",
+    params:
+        python=PYTHON,
+        cfg=BEYOND_JSON,
+        # Optional reference lines, used when present (not produced by this target).
+        refs=BEYOND.get("reference_values", "results/reference_values.csv"),
+        solver=BEYOND.get("solver", "results/solve/hallway/solve.csv"),
+    shell:
+        "{params.python} workflow/scripts/beyond_report.py --config-json '{params.cfg}'"
+        " --learners {input.learners} --tuning {input.tuning} --terminal {input.terminal}"
+        " --delta {input.delta} --horizon {input.horizon} --exact {input.exact}"
+        " --footnote {input.footnote} --results results/beyond --md {output.md}"
+        " --figures figures/beyond --reference-values {params.refs} --solver {params.solver} > {log} 2>&1"
+
+
+rule beyond:
+    """Everything of issue 11 (baselines, ablations, report)."""
+    input:
+        rules.beyond_report.output,
