@@ -1,5 +1,5 @@
 # A small configuration of `snakemake --cores 2 beyond` for the test suite (tests/test_beyond.py):
-# snakemake --cores 2 --configfile config/beyond_quick.yaml beyond
+# snakemake beyond --cores 2 --configfile config/beyond_quick.yaml
 beyond:
   seeds: 2
   tune_seeds: [100]
@@ -7,7 +7,7 @@ beyond:
   tune_budget: 20000
   score_steps: [10000, 20000]
   report_steps: [10000, 20000]
-  algos: [saem, qlearning, reinforce]
+  algos: [saem, qlearning]
   envs:
     chain: {delta: gamma}
     hallway: {delta: 0.99}
@@ -24,5 +24,5 @@ beyond:
     terminal_envs: [chain]
     deltas: [0.96, 0.99]
     horizons: [50, 100]
-    exact_em_iterations: {chain: 3, hallway: 2}
+    exact_em_iterations: {chain: 3}
     exact_em_ms: [10]

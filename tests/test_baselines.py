@@ -28,7 +28,19 @@ HYPER = {
 
 
 def _kernel(
-    model, method, seed, first, steps_done, stop_at, q, visits, aux, delta=None, sampler=None, **hyper
+    model,
+    method,
+    seed,
+    first,
+    steps_done,
+    stop_at,
+    q,
+    visits,
+    aux,
+    delta=None,
+    sampler=None,
+    stop_episode=2**62,
+    **hyper,
 ):
     meth = METHODS[method]
     _, hp = _hyper(meth, hyper)
@@ -39,6 +51,7 @@ def _kernel(
         hp,
         np.uint64(iteration_key(seed, 0)),
         first,
+        stop_episode,
         steps_done,
         stop_at,
         math.log(d),
@@ -75,6 +88,14 @@ def test_kernel_matches_python_reference(method, pomdp):
     np.testing.assert_allclose(q.reshape(X, A), q_ref, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(aux, aux_ref, rtol=1e-10, atol=1e-12)
     assert not np.allclose(q, q[0])  # the run learned something
+
+
+def test_episode_limit_stops_the_kernel():
+    model = random_model(2, S=4, A=2, n_obs=3)
+    n = model.n_policy_inputs * model.n_actions
+    state = [np.zeros(n), np.zeros(n, dtype=np.int64), np.zeros(n)]
+    episodes, steps = _kernel(model, "qlearning", 0, 0, 0, 10**9, *state, stop_episode=7, eps=0.1, alpha=0.1)
+    assert episodes == 7 and steps == state[1].sum() > 7
 
 
 def test_budget_is_respected_and_resumes_identically():

@@ -69,7 +69,7 @@ def run_algo(
             length_p = model.discount if variant == "terminal" or delta is None else delta
             mean_length = 1.0 / (1.0 - length_p)
         iterations = saem_iterations_for(budget, m, mean_length)
-        table = saem_mod.run_saem(
+        res = saem_mod.run_saem(
             model,
             m,
             iterations,
@@ -78,13 +78,23 @@ def run_algo(
             delta=delta if variant == "infinite" else None,
             variant=variant,
             horizon=horizon,
-        ).table
-        table = table[table.env_steps <= budget].copy()
+            keep_policies=variant == "finite",
+        )
+        table = res.table
+        if variant == "finite":
+            # run_saem reports the finite variant's own objective (the H-step sum, eq. 32);
+            # the comparison across H and with V* needs the problem's discounted value.
+            value_of = make_value_function(model)
+            table["value_horizon"] = table["value"]
+            table["value"] = [value_of(p) for p in res.policies]
+        keep = (table.env_steps <= budget).to_numpy()
+        table = table[keep].copy()
         table["value_behaviour"] = table["value"]
     else:
         table = run_baseline(model, algo, seed=seed, max_env_steps=int(budget), delta=delta, **hp).table
     table["seed"] = int(seed)
-    return table[CURVE_COLUMNS].reset_index(drop=True)
+    extra = ["value_horizon"] if "value_horizon" in table else []
+    return table[CURVE_COLUMNS + extra].reset_index(drop=True)
 
 
 def value_at(curve: pd.DataFrame, steps: Sequence[int], column: str = "value") -> np.ndarray:
@@ -146,11 +156,13 @@ def choose(tuned: pd.DataFrame) -> dict:
 # --------------------------------------------------------------------------------------
 # Summaries
 # --------------------------------------------------------------------------------------
-def budget_table(curves: pd.DataFrame, steps: Sequence[int], keys: Sequence[str]) -> pd.DataFrame:
-    """Mean, std and n over seeds of the value at each budget, per group of ``keys``."""
+def budget_table(
+    curves: pd.DataFrame, steps: Sequence[int], keys: Sequence[str], column: str = "value"
+) -> pd.DataFrame:
+    """Mean, std and n over seeds of ``column`` at each budget, per group of ``keys``."""
     rows = []
     for key, grp in curves.groupby(list(keys), sort=False):
-        vals = values_on_grid(grp, steps)
+        vals = values_on_grid(grp, steps, column)
         for s in steps:
             v = vals[s]
             row = dict(zip(keys, key if isinstance(key, tuple) else (key,)))

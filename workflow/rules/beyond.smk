@@ -28,6 +28,8 @@ wildcard_constraints:
 
 rule beyond_learners:
     """Tune one algorithm on tuning seeds, then run it on the reported seeds."""
+    conda:
+        "../envs/saem-repro.yaml"
     input:
         jit="results/jit/compile.tsv",
     output:
@@ -49,6 +51,8 @@ rule beyond_learners:
 
 rule beyond_ablation:
     """One SAEM ablation (terminal / delta / horizon / exact_em) on one env."""
+    conda:
+        "../envs/saem-repro.yaml"
     input:
         jit="results/jit/compile.tsv",
     output:
@@ -76,6 +80,8 @@ BEYOND_FIGURES = ["learners", "ablations"]
 
 rule beyond_report:
     """Tables, results/beyond.md and the figures of issue 11."""
+    conda:
+        "../envs/saem-repro.yaml"
     input:
         learners=expand("results/beyond/runs/{benv}/{algo}.parquet", benv=BEYOND_ENVS, algo=BEYOND_ALGOS),
         tuning=expand("results/beyond/tune/{benv}/{algo}.csv", benv=BEYOND_ENVS, algo=BEYOND_ALGOS),

@@ -123,6 +123,13 @@ def main(argv=None) -> int:
     write_csv(dtab, out / "deltas.csv")
     horizons = pd.read_parquet(args.horizon)
     htab = beyond.budget_table(horizons, report_steps, ["env", "horizon_value"])
+    hobj = beyond.budget_table(horizons, report_steps, ["env", "horizon_value"], column="value_horizon")
+    htab = htab.merge(
+        hobj.rename(columns={"mean": "mean_horizon", "std": "std_horizon"})[
+            ["env", "horizon_value", "env_steps", "mean_horizon", "std_horizon"]
+        ],
+        on=["env", "horizon_value", "env_steps"],
+    )
     write_csv(htab, out / "horizons.csv")
     exact = pd.concat([pd.read_parquet(f) for f in args.exact], ignore_index=True)
     etab = (
@@ -213,9 +220,20 @@ def main(argv=None) -> int:
         "## Finite-horizon variant (Section 5.1) on the chain",
         "",
         _cmd("beyond_ablation (horizon), beyond_report", "beyond_ablations.py horizon --env chain ..."),
-        "Trajectories of fixed length H + 1; the value is the chain's discounted value (γ = 0.99).",
+        "Trajectories of fixed length H + 1. First table: the chain's discounted value (γ = 0.99) of the "
+        "learned policy, comparable across H and with V*; second: the variant's own objective, the H-step sum "
+        "of eq. 32.",
         "",
         _md_table(pivot(htab, "horizon_value", "H", 1)),
+        "",
+        _md_table(
+            pivot(
+                htab.assign(mean=htab.mean_horizon, std=htab.std_horizon),
+                "horizon_value",
+                "H (H-step sum)",
+                2,
+            )
+        ),
         "",
         "## Exact EM (m → ∞) beside SAEM, by iteration",
         "",

@@ -122,6 +122,7 @@ def run_episodes(
     hp,
     key,
     first_episode,
+    stop_episode,
     steps_done,
     stop_at,
     log_delta,
@@ -139,8 +140,9 @@ def run_episodes(
     visits,
     aux,
 ):
-    """Run episodes ``first_episode, first_episode + 1, ...`` while the total step count
-    stays ``<= stop_at``; returns ``(next_episode, steps_done)``.
+    """Run episodes ``first_episode, first_episode + 1, ...`` (at most up to
+    ``stop_episode - 1``) while the total step count stays ``<= stop_at``; returns
+    ``(next_episode, steps_done)``.
 
     ``q`` (flat ``X * A``: action values, or ``theta`` for REINFORCE), ``visits`` (flat
     ``X * A`` counts, int64) and ``aux`` (flat, ``X * A`` traces for Sarsa, ``X``
@@ -173,7 +175,7 @@ def run_episodes(
     grad = np.zeros(n_inputs_actions) if method == REINFORCE else np.zeros(0)
     a = 0
     i = first_episode
-    while True:
+    while i < stop_episode:
         s0, s1, s2, s3 = trajectory_seed(key, i)
         T, s0, s1, s2, s3 = trajectory_length(VARIANT_INFINITE, log_delta, 0, s0, s1, s2, s3)
         if steps_done + T + 1 > stop_at:

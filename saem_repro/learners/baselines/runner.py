@@ -43,6 +43,8 @@ from saem_repro.learners.baselines import kernels
 from saem_repro.models.tabular import TabularModel
 from saem_repro.sampling.sampler import SaemSampler, iteration_key
 
+_NO_EPISODE_LIMIT = np.iinfo(np.int64).max
+
 
 @dataclass(frozen=True)
 class Method:
@@ -187,6 +189,7 @@ def run_baseline(
             hp,
             key,
             episode,
+            _NO_EPISODE_LIMIT,
             steps,
             int(stop),
             math.log(d),
