@@ -211,3 +211,19 @@ def test_bad_arguments_name_the_parameter(kwargs, match):
     kwargs = {"max_env_steps": 1000, **kwargs}
     with pytest.raises(ValueError, match=match):
         run_baseline(chain(), seed=0, **kwargs)
+
+
+@pytest.mark.parametrize("method", ["qlearning", "reinforce"])
+def test_learner_interface_runs_the_same_episodes(method):
+    """``--algo NAME`` (iteration k = k*m episodes) learns exactly what run_baseline learns
+    from the same episodes: same env steps, same final value."""
+    from saem_repro.learners.base import get_learner
+
+    model = random_model(4, S=4, A=3, n_obs=3)
+    res = get_learner(method).run(model, m=5, iterations=4, seed=3, **HYPER[method])
+    table = res.table
+    assert list(table.iteration) == [0, 1, 2, 3, 4] and np.all(np.diff(table.env_steps) > 0)
+    ref = run_baseline(model, method, seed=3, max_env_steps=int(table.env_steps.iloc[-1]), **HYPER[method])
+    assert ref.table.episodes.iloc[-1] == 20 and ref.table.env_steps.iloc[-1] == table.env_steps.iloc[-1]
+    assert ref.table.value.iloc[-1] == table.value.iloc[-1]
+    np.testing.assert_array_equal(ref.policy, res.policy)

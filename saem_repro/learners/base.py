@@ -136,6 +136,11 @@ _INTERFACE = ("m", "iterations", "seed", "progress")
 _BUILTIN: dict[str, str] = {
     "saem": "saem_repro.learners.saem:LEARNER",
     "saem-fsc": "saem_repro.learners.saem_fsc:LEARNER",
+    "mc_egreedy": "saem_repro.learners.baselines.runner:MC_EGREEDY",
+    "mc_softmax": "saem_repro.learners.baselines.runner:MC_SOFTMAX",
+    "qlearning": "saem_repro.learners.baselines.runner:QLEARNING",
+    "sarsa_lambda": "saem_repro.learners.baselines.runner:SARSA_LAMBDA",
+    "reinforce": "saem_repro.learners.baselines.runner:REINFORCE_LEARNER",
 }
 _LOADED: dict[str, Learner] = {}
 

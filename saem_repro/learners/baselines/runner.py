@@ -218,3 +218,96 @@ def run_baseline(
     for i, (k, v) in enumerate(params.items()):
         table.insert(i, k, v)
     return BaselineResult(table=table, q=q.reshape(X, A), visits=visits.reshape(X, A), policy=policies()[0])
+
+
+# --------------------------------------------------------------------------------------
+# The learner interface (saem_repro.learners.base): iteration k = k * m whole episodes
+# --------------------------------------------------------------------------------------
+def run_baseline_iterations(
+    model: TabularModel,
+    method: str,
+    *,
+    m: int,
+    iterations: int,
+    seed: int,
+    progress=None,
+    delta: float | None = None,
+    q0: float = 0.0,
+    env_name: str | None = None,
+    **hyper,
+):
+    """:func:`run_baseline` on the learner interface's axis: iteration ``k`` ends after
+    episode ``k * m`` (the same episodes, hence the same learning, as any other split);
+    one table row per iteration (0 = the initial policy)."""
+    from saem_repro.errors import check_int
+    from saem_repro.learners.base import LearningResult
+
+    m = check_int("m", m, low=1)
+    iterations = check_int("iterations", iterations, low=0)
+    if method not in METHODS:
+        raise ValueError(f"method: {method!r} is not one of {', '.join(METHODS)}")
+    meth = METHODS[method]
+    h, hp = _hyper(meth, hyper)
+    sampler = SaemSampler(model, variant="infinite", delta=delta)
+    gamma, d = float(model.discount), float(sampler.delta)
+    X, A = model.n_policy_inputs, model.n_actions
+    value_of = make_value_function(model)
+    q = np.full(X * A, 0.0 if meth.code == kernels.REINFORCE else float(q0))
+    visits = np.zeros(X * A, dtype=np.int64)
+    aux = np.zeros(X if meth.code == kernels.REINFORCE else X * A)
+    key = np.uint64(iteration_key(seed, 0))
+
+    def policies():
+        qt = q.reshape(X, A)
+        if meth.code == kernels.REINFORCE:
+            pi = behaviour_policy(kernels.KIND_SOFTMAX, 1.0, qt)
+            return pi, pi
+        return greedy_policy(qt), behaviour_policy(meth.kind, hp[1], qt)
+
+    rows = []
+    episode, steps, learn = 0, 0, 0.0
+    for k in range(iterations + 1):
+        if k:
+            t0 = time.perf_counter()
+            episode, steps = kernels.run_episodes(
+                meth.code, hp, key, episode, k * m, steps, _NO_EPISODE_LIMIT, math.log(d), gamma / d, gamma,
+                model.n_states, A, model.is_pomdp, sampler._layout, *sampler._tables, sampler._r01, q, visits, aux,
+            )  # fmt: skip
+            learn += time.perf_counter() - t0
+        learned, behave = policies()
+        rows.append((k, int(steps), value_of(learned), value_of(behave), learn))
+        if progress is not None and k:
+            progress(k)
+    table = pd.DataFrame(rows, columns=["iteration", "env_steps", "value", "value_behaviour", "wall_time_s"])
+    params = {
+        "env": env_name or model.name,
+        "algo": method,
+        "m": m,
+        "seed": int(seed),
+        "delta": d,
+        "gamma": gamma,
+    }
+    params.update({f"hp_{k}": v for k, v in h.items()})
+    for i, (k, v) in enumerate(params.items()):
+        table.insert(i, k, v)
+    return LearningResult(table=table, policy=policies()[0])
+
+
+def _learner(method: str):
+    from functools import partial
+
+    from saem_repro.learners.base import FunctionLearner
+
+    return FunctionLearner(
+        name=method,
+        description=f"model-free baseline {method} (saem_repro.learners.baselines)",
+        fn=partial(run_baseline_iterations, method=method),
+        options=("delta", "q0", "env_name", *METHODS[method].defaults),
+    )
+
+
+MC_EGREEDY = _learner("mc_egreedy")
+MC_SOFTMAX = _learner("mc_softmax")
+QLEARNING = _learner("qlearning")
+SARSA_LAMBDA = _learner("sarsa_lambda")
+REINFORCE_LEARNER = _learner("reinforce")
