@@ -40,11 +40,10 @@ rule beyond_learners:
     benchmark:
         "logs/benchmarks/beyond/learners/{benv}/{algo}.tsv"
     params:
-        python=PYTHON,
         cfg=BEYOND_JSON,
     threads: 1
     shell:
-        "NUMBA_NUM_THREADS={threads} {params.python} workflow/scripts/beyond_learners.py"
+        "NUMBA_NUM_THREADS={threads} python workflow/scripts/beyond_learners.py"
         " --env {wildcards.benv} --algo {wildcards.algo} --config-json '{params.cfg}'"
         " --tune-out {output.tune} --runs-out {output.runs} > {log} 2>&1"
 
@@ -65,11 +64,10 @@ rule beyond_ablation:
     benchmark:
         "logs/benchmarks/beyond/ablations/{what}_{benv}.tsv"
     params:
-        python=PYTHON,
         cfg=BEYOND_JSON,
     threads: 1
     shell:
-        "NUMBA_NUM_THREADS={threads} {params.python} workflow/scripts/beyond_ablations.py {wildcards.what}"
+        "NUMBA_NUM_THREADS={threads} python workflow/scripts/beyond_ablations.py {wildcards.what}"
         " --env {wildcards.benv} --config-json '{params.cfg}' --out {output.runs}"
         " --footnote-out {output.footnote} > {log} 2>&1"
 
@@ -97,13 +95,12 @@ rule beyond_report:
     log:
         "logs/beyond/report.log",
     params:
-        python=PYTHON,
         cfg=BEYOND_JSON,
         # Optional reference lines, used when present (not produced by this target).
         refs=BEYOND.get("reference_values", "results/reference_values.csv"),
         solver=BEYOND.get("solver", "results/solve/hallway/solve.csv"),
     shell:
-        "{params.python} workflow/scripts/beyond_report.py --config-json '{params.cfg}'"
+        "python workflow/scripts/beyond_report.py --config-json '{params.cfg}'"
         " --learners {input.learners} --tuning {input.tuning} --terminal {input.terminal}"
         " --delta {input.delta} --horizon {input.horizon} --exact {input.exact}"
         " --footnote {input.footnote} --results results/beyond --md {output.md}"
