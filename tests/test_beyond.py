@@ -69,7 +69,8 @@ def test_exact_em_first_step_is_the_large_m_limit_of_saem():
 
 def test_exact_em_uses_the_expected_statistic():
     model = hallway()
-    table, policies = beyond.exact_em(model, 2, delta=0.99, tol=1e-6)
+    # alpha = 1: Q_2 is exactly the expected statistic of pi_1 (the default smooths)
+    table, policies = beyond.exact_em(model, 2, delta=0.99, tol=1e-6, schedule="constant:1")
     es = expected_statistic(model, policies[1], delta=0.99, tol=1e-6).S
     np.testing.assert_allclose(policies[2], policy_from_q(es, policies[1]), rtol=1e-12)
     assert list(table.iteration) == [0, 1, 2] and table.value.iloc[2] > table.value.iloc[0]

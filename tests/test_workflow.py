@@ -114,7 +114,8 @@ def test_quick_profile_leaves_the_default_outputs_alone(quick_run):
             assert (workdir / "figures" / committed.name).read_bytes() == committed.read_bytes(), (
                 committed.name
             )
-    assert sorted(p.name for p in (workdir / "results").iterdir()) == ["quick"]
+    # only the profile's directory and the shared JIT-cache report (profile-independent)
+    assert sorted(p.name for p in (workdir / "results").iterdir()) == ["jit", "quick"]
     assert not (workdir / "logs" / "runs").exists()  # logs are per profile too
 
 

@@ -23,13 +23,14 @@ rule builtin_model:
 
 
 rule warm_jit:
-    """Compile every Numba kernel once into the on-disk cache before the runs fan out."""
+    """Compile every Numba kernel once into the on-disk cache before the runs fan out (one
+    profile-independent output: the cache is shared, and the fsc/beyond targets need it)."""
     conda:
         "../envs/saem-repro.yaml"
     output:
-        f"{RESULTS}/jit/compile.tsv",
+        "results/jit/compile.tsv",
     log:
-        f"{LOGS}/warm_jit.log",
+        "logs/warm_jit.log",
     threads: 1
     resources:
         mem_mb=1000,

@@ -7,7 +7,7 @@ rule run:
         "../envs/saem-repro.yaml"
     input:
         model=lambda w: [f] if (f := env_file(w.env, ENVS[w.env])) else [],
-        jit=f"{RESULTS}/jit/compile.tsv",
+        jit="results/jit/compile.tsv",
     output:
         tables=expand(f"{RESULTS}/runs/{{{{env}}}}/m{{{{m}}}}/seed{{seed}}.parquet", seed=SEEDS),
         policies=expand(f"{RESULTS}/runs/{{{{env}}}}/m{{{{m}}}}/seed{{seed}}.policy.csv", seed=SEEDS),
