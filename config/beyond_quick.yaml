@@ -1,5 +1,7 @@
 # A small configuration of `snakemake --cores 2 beyond` for the test suite (tests/test_beyond.py):
 # snakemake beyond --cores 2 --configfile config/beyond_quick.yaml
+profile: beyond-quick
+
 beyond:
   seeds: 2
   tune_seeds: [100]
@@ -24,5 +26,5 @@ beyond:
     terminal_envs: [chain]
     deltas: [0.96, 0.99]
     horizons: [50, 100]
-    exact_em_iterations: {chain: 3}
+    exact_em_iterations: {chain: 3, hallway: 2}  # overlays merge maps: name every env
     exact_em_ms: [10]

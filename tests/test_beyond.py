@@ -16,7 +16,7 @@ import yaml
 from conftest import random_model, random_policy
 
 from saem_repro.analysis import beyond
-from saem_repro.learners.saem import policy_from_q
+from saem_repro.learners.saem import DEFAULT_SCHEDULE, parse_schedule, policy_from_q
 from saem_repro.models import chain, hallway
 from saem_repro.oracles.expected_statistic import expected_statistic
 from saem_repro.planners.mdp import optimal_mdp
@@ -24,6 +24,8 @@ from saem_repro.sampling.sampler import SaemSampler, iteration_key
 
 REPO = Path(__file__).resolve().parents[1]
 QUICK = "config/beyond_quick.yaml"
+RES = "results/beyond-quick"  # the quick configuration's profile (workflow_config.output_dirs)
+FIG = "figures/beyond-quick"
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -69,10 +71,13 @@ def test_exact_em_first_step_is_the_large_m_limit_of_saem():
 
 def test_exact_em_uses_the_expected_statistic():
     model = hallway()
-    # alpha = 1: Q_2 is exactly the expected statistic of pi_1 (the default smooths)
-    table, policies = beyond.exact_em(model, 2, delta=0.99, tol=1e-6, schedule="constant:1")
-    es = expected_statistic(model, policies[1], delta=0.99, tol=1e-6).S
-    np.testing.assert_allclose(policies[2], policy_from_q(es, policies[1]), rtol=1e-12)
+    table, policies = beyond.exact_em(model, 2, delta=0.99, tol=1e-6)
+    alpha = parse_schedule(DEFAULT_SCHEDULE)
+    q = alpha(1) * expected_statistic(model, policies[0], delta=0.99, tol=1e-6).S
+    np.testing.assert_allclose(policies[1], policy_from_q(q, policies[0]), rtol=1e-12)
+    # eq. 38 with the expected statistic: Q_2 = (1 - alpha_2) Q_1 + alpha_2 E[S; pi_1]
+    q = (1 - alpha(2)) * q + alpha(2) * expected_statistic(model, policies[1], delta=0.99, tol=1e-6).S
+    np.testing.assert_allclose(policies[2], policy_from_q(q, policies[1]), rtol=1e-12)
     assert list(table.iteration) == [0, 1, 2] and table.value.iloc[2] > table.value.iloc[0]
 
 
@@ -136,11 +141,11 @@ def test_quick_beyond_target(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     cfg = yaml.safe_load((tmp_path / QUICK).read_text())["beyond"]
     for t in ("baselines", "tuning", "terminal", "deltas", "horizons", "exact_em", "footnote"):
-        assert (tmp_path / f"results/beyond/{t}.csv").stat().st_size > 0
+        assert (tmp_path / f"{RES}/beyond/{t}.csv").stat().st_size > 0
     for f in ("learners", "ablations"):
         for ext in ("pdf", "png"):
-            assert (tmp_path / f"figures/beyond/{f}.{ext}").stat().st_size > 1000
-    table = pd.read_csv(tmp_path / "results/beyond/baselines.csv")
+            assert (tmp_path / f"{FIG}/beyond/{f}.{ext}").stat().st_size > 1000
+    table = pd.read_csv(tmp_path / f"{RES}/beyond/baselines.csv")
     assert len(table) == len(cfg["envs"]) * len(cfg["algos"]) * len(cfg["report_steps"])
     assert set(table.n) == {cfg["seeds"]}
     for env in cfg["envs"]:
@@ -148,11 +153,11 @@ def test_quick_beyond_target(tmp_path):
         v_star = float(model.start @ optimal_mdp(model)[0])
         assert table[table.env == env]["mean"].max() <= v_star + 1e-9
         assert table[table.env == env]["mean"].min() > 0
-    tuning = pd.read_csv(tmp_path / "results/beyond/tuning.csv")
+    tuning = pd.read_csv(tmp_path / f"{RES}/beyond/tuning.csv")
     assert tuning.groupby(["env", "algo"]).chosen.sum().eq(1).all()
-    md = (tmp_path / "results/beyond.md").read_text()
+    md = (tmp_path / f"{RES}/beyond.md").read_text()
     assert md.count("snakemake --cores 2 beyond") >= 6 and "Best δ" in md
-    foot = pd.read_csv(tmp_path / "results/beyond/footnote.csv")
+    foot = pd.read_csv(tmp_path / f"{RES}/beyond/footnote.csv")
     assert foot[foot.variant == "terminal"].max_policy_deviation.max() < 1e-10
 
 

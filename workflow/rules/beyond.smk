@@ -1,6 +1,7 @@
 # Issue 11: model-free baselines on SAEM's axes and the paper's statements as ablations.
 # Run: snakemake --cores 2 beyond   (configuration: the `beyond:` section of the config)
 import json
+import os
 
 from snakemake.exceptions import WorkflowError
 
@@ -31,14 +32,14 @@ rule beyond_learners:
     conda:
         "../envs/saem-repro.yaml"
     input:
-        jit="results/jit/compile.tsv",
+        jit="results/jit/compile.tsv",  # profile-independent (models.smk)
     output:
-        tune="results/beyond/tune/{benv}/{algo}.csv",
-        runs="results/beyond/runs/{benv}/{algo}.parquet",
+        tune=f"{RESULTS}/beyond/tune/{{benv}}/{{algo}}.csv",
+        runs=f"{RESULTS}/beyond/runs/{{benv}}/{{algo}}.parquet",
     log:
-        "logs/beyond/learners/{benv}/{algo}.log",
+        f"{LOGS}/beyond/learners/{{benv}}/{{algo}}.log",
     benchmark:
-        "logs/benchmarks/beyond/learners/{benv}/{algo}.tsv"
+        f"{LOGS}/benchmarks/beyond/learners/{{benv}}/{{algo}}.tsv"
     params:
         cfg=BEYOND_JSON,
     threads: 1
@@ -53,16 +54,16 @@ rule beyond_ablation:
     conda:
         "../envs/saem-repro.yaml"
     input:
-        jit="results/jit/compile.tsv",
+        jit="results/jit/compile.tsv",  # profile-independent (models.smk)
     output:
-        runs="results/beyond/ablations/{what}_{benv}.parquet",
-        footnote="results/beyond/ablations/{what}_{benv}.footnote.csv",
+        runs=f"{RESULTS}/beyond/ablations/{{what}}_{{benv}}.parquet",
+        footnote=f"{RESULTS}/beyond/ablations/{{what}}_{{benv}}.footnote.csv",
     wildcard_constraints:
         what="terminal|delta|horizon|exact_em",
     log:
-        "logs/beyond/ablations/{what}_{benv}.log",
+        f"{LOGS}/beyond/ablations/{{what}}_{{benv}}.log",
     benchmark:
-        "logs/benchmarks/beyond/ablations/{what}_{benv}.tsv"
+        f"{LOGS}/benchmarks/beyond/ablations/{{what}}_{{benv}}.tsv"
     params:
         cfg=BEYOND_JSON,
     threads: 1
@@ -81,30 +82,32 @@ rule beyond_report:
     conda:
         "../envs/saem-repro.yaml"
     input:
-        learners=expand("results/beyond/runs/{benv}/{algo}.parquet", benv=BEYOND_ENVS, algo=BEYOND_ALGOS),
-        tuning=expand("results/beyond/tune/{benv}/{algo}.csv", benv=BEYOND_ENVS, algo=BEYOND_ALGOS),
-        terminal=expand("results/beyond/ablations/terminal_{benv}.parquet", benv=BEYOND_TERMINAL_ENVS),
-        delta="results/beyond/ablations/delta_hallway.parquet",
-        horizon="results/beyond/ablations/horizon_chain.parquet",
-        exact=expand("results/beyond/ablations/exact_em_{benv}.parquet", benv=BEYOND_EXACT_ENVS),
-        footnote=expand("results/beyond/ablations/exact_em_{benv}.footnote.csv", benv=BEYOND_EXACT_ENVS),
+        learners=expand(f"{RESULTS}/beyond/runs/{{benv}}/{{algo}}.parquet", benv=BEYOND_ENVS, algo=BEYOND_ALGOS),
+        tuning=expand(f"{RESULTS}/beyond/tune/{{benv}}/{{algo}}.csv", benv=BEYOND_ENVS, algo=BEYOND_ALGOS),
+        terminal=expand(f"{RESULTS}/beyond/ablations/terminal_{{benv}}.parquet", benv=BEYOND_TERMINAL_ENVS),
+        delta=f"{RESULTS}/beyond/ablations/delta_hallway.parquet",
+        horizon=f"{RESULTS}/beyond/ablations/horizon_chain.parquet",
+        exact=expand(f"{RESULTS}/beyond/ablations/exact_em_{{benv}}.parquet", benv=BEYOND_EXACT_ENVS),
+        footnote=expand(f"{RESULTS}/beyond/ablations/exact_em_{{benv}}.footnote.csv", benv=BEYOND_EXACT_ENVS),
     output:
-        tables=expand("results/beyond/{t}.csv", t=BEYOND_TABLES),
-        md="results/beyond.md",
-        figures=expand("figures/beyond/{f}.{ext}", f=BEYOND_FIGURES, ext=("pdf", "png")),
+        tables=expand(f"{RESULTS}/beyond/{{t}}.csv", t=BEYOND_TABLES),
+        md=f"{RESULTS}/beyond.md",
+        figures=expand(f"{FIGDIR}/beyond/{{f}}.{{ext}}", f=BEYOND_FIGURES, ext=("pdf", "png")),
     log:
-        "logs/beyond/report.log",
+        f"{LOGS}/beyond/report.log",
     params:
         cfg=BEYOND_JSON,
+        results=lambda w, output: output.md.removesuffix(".md"),
+        figures=lambda w, output: os.path.dirname(output.figures[0]),
         # Optional reference lines, used when present (not produced by this target).
-        refs=BEYOND.get("reference_values", "results/reference_values.csv"),
-        solver=BEYOND.get("solver", "results/solve/hallway/solve.csv"),
+        refs=BEYOND.get("reference_values", f"{RESULTS}/reference_values.csv"),
+        solver=BEYOND.get("solver", f"{RESULTS}/solve/hallway/solve.csv"),
     shell:
         "python workflow/scripts/beyond_report.py --config-json '{params.cfg}'"
         " --learners {input.learners} --tuning {input.tuning} --terminal {input.terminal}"
         " --delta {input.delta} --horizon {input.horizon} --exact {input.exact}"
-        " --footnote {input.footnote} --results results/beyond --md {output.md}"
-        " --figures figures/beyond --reference-values {params.refs} --solver {params.solver} > {log} 2>&1"
+        " --footnote {input.footnote} --results {params.results} --md {output.md}"
+        " --figures {params.figures} --reference-values {params.refs} --solver {params.solver} > {log} 2>&1"
 
 
 rule beyond:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -144,6 +145,7 @@ def main(argv=None) -> int:
 
     # -- figures -----------------------------------------------------------------------
     fig_dir = Path(args.figures)
+    fig_rel = os.path.relpath(fig_dir, Path(args.md).parent)
     save_figure(beyond.plot_learners(curves, refs, budget), fig_dir / "learners")
     save_figure(beyond.plot_ablations(term_runs, deltas, horizons, exact, abl_budget), fig_dir / "ablations")
 
@@ -199,7 +201,7 @@ def main(argv=None) -> int:
         "",
         _md_table(wide),
         "",
-        "![value vs steps](../figures/beyond/learners.png)",
+        f"![value vs steps]({fig_rel}/learners.png)",
         "",
         "## Single reward (Section 3) vs all rewards (eq. 38)",
         "",
@@ -241,7 +243,7 @@ def main(argv=None) -> int:
         "",
         _md_table(em_md),
         "",
-        "![ablations](../figures/beyond/ablations.png)",
+        f"![ablations]({fig_rel}/ablations.png)",
         "",
         "## Footnote: π_k ∝ π_{k−1} · Q^{π_{k−1}} in expectation",
         "",
