@@ -42,21 +42,22 @@ def _references(envs, args) -> tuple[dict, list[str]]:
         refs[env] = [(label, v_star)]
     path = Path(args.reference_values) if args.reference_values else None
     if path and path.is_file():
-        table = pd.read_csv(path)
+        table = pd.read_csv(path)  # saem_repro.analysis.references: env, reference, value, method
         for env in envs:
-            rows = table[(table.get("env") == env)] if "env" in table else table.iloc[0:0]
-            mem = rows[rows.apply(lambda r: "memoryless" in " ".join(map(str, r.values)).lower(), axis=1)]
-            if len(mem) and "value" in mem:
-                refs[env].append(("memoryless optimum", float(mem["value"].iloc[0])))
+            rows = table[(table.env == env) & (table.reference == "best_stochastic_memoryless")]
+            if len(rows):
+                refs[env].append(("best memoryless policy", float(rows["value"].iloc[0])))
         notes.append(f"memoryless optimum read from `{path}`")
     else:
         notes.append(f"memoryless optimum: `{path}` not available when this report was made")
     spath = Path(args.solver) if args.solver else None
-    if spath and spath.is_file():
+    if spath and spath.is_file() and "hallway" in envs:
         s = pd.read_csv(spath)
-        if "lower_bound" in s and "hallway" in envs:
-            refs["hallway"].append(("Perseus lower bound", float(s["lower_bound"].iloc[-1])))
-            notes.append(f"solver value read from `{spath}`")
+        # The project's convention (first observation before the first action) is row o0.
+        conv = next((c for c in s.columns if s[c].astype(str).eq("o0").any()), None)
+        row = s[s[conv].astype(str) == "o0"].iloc[0] if conv else s.iloc[-1]
+        refs["hallway"].append(("Perseus lower bound (o0)", float(row["lower_bound"])))
+        notes.append(f"point-based solver value read from `{spath}`")
     else:
         notes.append(f"point-based solver value: `{spath}` not available when this report was made")
     return refs, notes
