@@ -391,7 +391,7 @@ def plot_learners(curves: pd.DataFrame, references: Mapping[str, Sequence[tuple[
             ax.set_xlabel("environment steps")
             ax.set_ylabel("value of the learned policy")
             ax.set_title(env)
-            ax.legend(fontsize=6.5, loc="lower right")
+            ax.legend(fontsize=6.5, loc="best")
     return fig
 
 
