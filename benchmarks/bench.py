@@ -964,7 +964,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     sections = list(args.only) if args.only else list(SECTIONS) + (["workflow"] if args.workflow else [])
 
-    from saem_repro.io import write_csv
+    from saem_repro.io import provenance, write_csv
+    from saem_repro.provenance import record
 
     cfg = Config(args.quick)
     machine = machine_info()
@@ -988,7 +989,9 @@ def main(argv=None) -> int:
             bench_workflow(rows, cfg, REPO)
         print(f"[bench] {section} done in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
     frame = rows.frame(machine)
-    write_csv(frame, args.out)
+    bench_config = {"quick": bool(args.quick), "sections": sections}
+    with provenance(record(bench_config, models=models, benchmark=bench_config)):
+        write_csv(frame, args.out)  # with results/benchmarks.csv.provenance.json
     print(report(frame, machine))
     print(f"\nwrote {args.out} ({len(frame)} rows)")
     if not identical:

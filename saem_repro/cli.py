@@ -3,7 +3,8 @@
 Sub-commands: ``run`` (one learning run written as a tidy table), ``evaluate`` (the exact
 value of a stored policy), ``hallway-model`` (the generated Hallway POMDP as a ``.pomdp``
 file), ``solve`` (Perseus: bounds on the optimal POMDP value, alpha-vectors, the greedy
-policy simulated) and ``warm-jit`` (compile every Numba kernel into the on-disk cache).
+policy simulated), ``warm-jit`` (compile every Numba kernel into the on-disk cache) and
+``info`` (the provenance record of this install: versions, git commit, dirty flag).
 
 Every bad input -- an argument, a file, a number out of range, a run too large to finish --
 is reported in :func:`main` as one line ``saem-repro <command>: error: <message>`` on
@@ -21,7 +22,7 @@ from pathlib import Path
 
 from saem_repro import __version__
 from saem_repro.errors import ArgumentError, SaemReproError, _short, check_int, check_real
-from saem_repro.io import atomic_path, write_csv, write_policy_csv
+from saem_repro.io import atomic_path, provenance, write_csv, write_policy_csv
 
 DESCRIPTION = """\
 Policy search as mixture learning (Vlassis & Toussaint, ICML 2009): SAEM and other
@@ -263,6 +264,21 @@ def _build_parser() -> _Parser:
         "Compile (or load from the on-disk cache) every Numba kernel; print a report.",
     )
     jit.add_argument("--out", default=None, help="also write the report as a .tsv (default: stdout only)")
+
+    info = command(
+        "info",
+        "package, git and library versions: the provenance record of results",
+        "Print the provenance record that every results file carries in its .provenance.json\n"
+        "sidecar: package version, git commit and dirty flag, Python/NumPy/Numba/Snakemake.",
+    )
+    info.add_argument(
+        "--configfile",
+        default=None,
+        help="also print the hash of this workflow configuration (default: none)",
+    )
+    info.add_argument(
+        "--json", action="store_true", help="print the record as JSON (default: aligned key-value lines)"
+    )
     return parser
 
 
@@ -494,16 +510,29 @@ def _cmd_run(args: argparse.Namespace) -> None:
         raise SaemReproError(
             f"final value {value} is not finite (rewards too large for the discount?); nothing written"
         )
-    with atomic_path(out) as tmp:
-        if out.suffix == ".parquet":
-            result.table.to_parquet(tmp, index=False)
-        else:
-            result.table.to_csv(tmp, index=False)
-    if args.policy_out is not None:
-        if isinstance(result.policy, np.ndarray):
-            write_policy_csv(model, result.policy, args.policy_out)
-        else:  # a controller writes its own tidy table (e.g. an FSC's three laws)
-            write_csv(result.policy.to_frame(), args.policy_out)
+    from saem_repro.provenance import record as provenance_record
+
+    parameters = {
+        "env": env,
+        "algo": learner.name,
+        "m": args.m,
+        "seed": args.seed,
+        "iterations": iterations,
+        "delta": delta,
+        **options,
+    }
+    rec = provenance_record(parameters, seed=args.seed, models={model.name: model}, parameters=parameters)
+    with provenance(rec):  # <file>.provenance.json next to each output
+        with atomic_path(out) as tmp:
+            if out.suffix == ".parquet":
+                result.table.to_parquet(tmp, index=False)
+            else:
+                result.table.to_csv(tmp, index=False)
+        if args.policy_out is not None:
+            if isinstance(result.policy, np.ndarray):
+                write_policy_csv(model, result.policy, args.policy_out)
+            else:  # a controller writes its own tidy table (e.g. an FSC's three laws)
+                write_csv(result.policy.to_frame(), args.policy_out)
     print(
         f"{model.name}: {learner.name} m={args.m} seed={args.seed} iterations={iterations} "
         f"final value {value:.6g} ({int(result.table['env_steps'].iloc[-1])} env steps) -> {out}"
@@ -563,6 +592,26 @@ def _cmd_solve(args: argparse.Namespace) -> None:
     print(f"-> {out}")
 
 
+def _cmd_info(args: argparse.Namespace) -> None:
+    import json
+
+    from saem_repro.provenance import config_hash, environment, format_record
+
+    rec = dict(environment())
+    if args.configfile is not None:
+        import yaml
+
+        try:
+            with open(args.configfile, encoding="utf-8") as fh:
+                config = yaml.safe_load(fh)
+        except (OSError, yaml.YAMLError) as exc:
+            raise ArgumentError(f"--configfile {args.configfile!r}: {exc}") from None
+        if not isinstance(config, dict):
+            raise ArgumentError(f"--configfile {args.configfile!r}: not a mapping")
+        rec["config_hash"] = config_hash(config)
+    print(json.dumps(rec, indent=2) if args.json else format_record(rec))
+
+
 def _cmd_hallway_model(args: argparse.Namespace) -> None:
     from saem_repro.models.hallway import hallway
     from saem_repro.models.pomdp_format import write_pomdp
@@ -577,6 +626,7 @@ COMMANDS = {
     "hallway-model": _cmd_hallway_model,
     "solve": _cmd_solve,
     "warm-jit": _cmd_warm_jit,
+    "info": _cmd_info,
 }
 
 

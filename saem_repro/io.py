@@ -5,29 +5,75 @@ A reader (or an interrupted workflow) never sees a partial file.
 Everything the package writes goes through :func:`atomic_path`: the content is written
 to a temporary file in the destination folder and moved into place with
 :func:`os.replace`, which is atomic on POSIX file systems.
+
+Provenance comes for free: inside ``with provenance(record):`` every file written through
+:func:`atomic_path` (and so through every writer here) gets a sidecar
+``<file>.provenance.json`` holding ``record`` plus the time of the write
+(:mod:`saem_repro.provenance`). The sidecar is moved into place *before* its file, so a
+results file never exists without it; the file itself is unchanged.
 """
 
 from __future__ import annotations
 
 import contextlib
+import contextvars
+import glob
+import json
 import os
+import socket
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+#: The provenance record attached to files written in the current context (or None).
+_PROVENANCE: contextvars.ContextVar[dict | None] = contextvars.ContextVar("saem_provenance", default=None)
+
 
 @contextlib.contextmanager
-def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[Path]:
+def provenance(record: dict | None) -> Iterator[None]:
+    """Attach ``record`` (see :func:`saem_repro.provenance.record`) to every file written
+    through this module inside the ``with`` block, as a ``<file>.provenance.json`` sidecar.
+    ``None`` switches sidecars off inside the block."""
+    token = _PROVENANCE.set(record)
+    try:
+        yield
+    finally:
+        _PROVENANCE.reset(token)
+
+
+def write_provenance(path: str | os.PathLike, record: dict) -> Path:
+    """Write the sidecar of ``path`` now (atomically): ``record`` plus the volatile fields."""
+    from saem_repro.provenance import sidecar, sidecar_path
+
+    dest = sidecar_path(path)
+    text = json.dumps(sidecar(record), indent=2, sort_keys=False, allow_nan=True) + "\n"
+    with atomic_path(dest, _sidecar=False) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return dest
+
+
+@contextlib.contextmanager
+def atomic_path(
+    path: str | os.PathLike, suffix: str | None = None, *, _sidecar: bool = True
+) -> Iterator[Path]:
     """Yield a temporary path next to ``path``; on success move it onto ``path``.
 
     On any exception the temporary file is removed and ``path`` is left untouched.
     ``suffix`` defaults to the destination's suffix so that libraries which infer the
-    format from the file name (matplotlib, pandas) keep working.
+    format from the file name (matplotlib, pandas) keep working. Inside
+    :func:`provenance`, the sidecar is written just before the move.
+
+    The temporary name ``.<name>.<host>.<pid>.<random><suffix>`` says who wrote it: a
+    process killed with SIGKILL cannot clean up, so the next write of the same destination
+    removes the temporaries of writers on this host that no longer run.
     """
     dest = Path(path)
     dest.parent.mkdir(parents=True, exist_ok=True)
+    _remove_orphans(dest)
     fd, tmp = tempfile.mkstemp(
-        prefix=f".{dest.name}.", suffix=suffix if suffix is not None else dest.suffix, dir=dest.parent
+        prefix=f".{dest.name}.{_HOST}.{os.getpid()}.",
+        suffix=suffix if suffix is not None else dest.suffix,
+        dir=dest.parent,
     )
     os.close(fd)
     tmp_path = Path(tmp)
@@ -36,11 +82,38 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
         # mkstemp creates 0600 files; give the result the permissions a plain open() would.
         if tmp_path.exists():
             os.chmod(tmp_path, 0o666 & ~_umask())
+        record = _PROVENANCE.get() if _sidecar else None
+        if record is not None:
+            write_provenance(dest, record)
         os.replace(tmp_path, dest)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
         raise
+
+
+_HOST = socket.gethostname().replace(".", "_")
+
+
+def _remove_orphans(dest: Path) -> None:
+    """Delete temporaries of ``dest`` left by dead writers on this host (see atomic_path)."""
+    prefix = f".{dest.name}.{_HOST}."
+    for stale in dest.parent.glob(glob.escape(prefix) + "*"):
+        pid_text = stale.name[len(prefix) :].split(".", 1)[0]
+        if not pid_text.isdigit() or int(pid_text) == os.getpid() or _alive(int(pid_text)):
+            continue
+        with contextlib.suppress(FileNotFoundError):
+            stale.unlink()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
 
 
 def _umask() -> int:
@@ -53,6 +126,18 @@ def write_csv(frame, path: str | os.PathLike) -> None:
     """Write a pandas DataFrame to ``path`` as csv atomically, floats round-trippable."""
     with atomic_path(path) as tmp:
         frame.to_csv(tmp, index=False, float_format="%.17g")
+
+
+def write_table(frame, path: str | os.PathLike) -> None:
+    """Write a DataFrame atomically as parquet or csv, chosen by the suffix of ``path``."""
+    suffix = Path(path).suffix
+    if suffix == ".parquet":
+        with atomic_path(path) as tmp:
+            frame.to_parquet(tmp, index=False)
+    elif suffix == ".csv":
+        write_csv(frame, path)
+    else:
+        raise ValueError(f"{path}: expected a .parquet or .csv file")
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> None:

@@ -40,13 +40,21 @@ def check_schema(config: dict, schema_path) -> None:
     Snakemake's ``validate`` (which the Snakefile calls next, and which fills in the
     schema's defaults) reports the same problems, but as a multi-line dump of the schema;
     this gives the single most relevant error as one line.
+
+    ``integer`` means a whole number written as one: JSON Schema also accepts floats with
+    no fractional part (``1e308``, ``5.0``), which would pass here and only fail when a job
+    hands ``--m 1e+308`` to the command line, after the workflow has started.
     """
     import jsonschema
     import yaml
 
     with open(schema_path, encoding="utf-8") as fh:
         schema = yaml.safe_load(fh)
-    validator = jsonschema.Draft202012Validator(schema)
+    base = jsonschema.Draft202012Validator
+    strict_int = base.TYPE_CHECKER.redefine(
+        "integer", lambda _checker, value: isinstance(value, int) and not isinstance(value, bool)
+    )
+    validator = jsonschema.validators.extend(base, type_checker=strict_int)(schema)
     error = jsonschema.exceptions.best_match(validator.iter_errors(config))
     if error is not None:
         key = ".".join(str(p) for p in error.absolute_path) or "(top level)"

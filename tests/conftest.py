@@ -65,3 +65,23 @@ def random_model(
 def random_policy(model, seed):
     """A random stochastic policy, one Dirichlet(1) row per policy input."""
     return np.random.default_rng(seed).dirichlet(np.ones(model.n_actions), size=model.n_policy_inputs)
+
+
+# -- the quick workflow, run once per test session ------------------------------------------
+
+
+@pytest.fixture(scope="session")
+def quick_workflow_run(tmp_path_factory):
+    """``snakemake --cores 2 --configfile config/quick.yaml`` in a temporary copy of the
+    workflow, run once for the session and shared (read-only) by the workflow, determinism,
+    soak and SLURM tests. Returns ``(workdir, wall seconds)``."""
+    import time
+
+    from workflow_helpers import QUICK, copy_workflow, snakemake
+
+    workdir = copy_workflow(tmp_path_factory.mktemp("quick"))
+    t0 = time.perf_counter()
+    proc = snakemake(workdir, "--cores", "2", "--configfile", QUICK)
+    elapsed = time.perf_counter() - t0
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    return workdir, elapsed

@@ -15,6 +15,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "saem_repro"
 #: Layer of each top-level part of the package, lowest first.
 LAYERS = {
     "errors": 0,
+    "provenance": 0,
     "io": 1,
     "models": 2,
     "policies": 3,

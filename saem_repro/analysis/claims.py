@@ -268,11 +268,18 @@ def _fmt(x: float, digits: int = 3) -> str:
     return "" if x is None or (isinstance(x, float) and np.isnan(x)) else f"{x:.{digits}g}"
 
 
-def summary_markdown(claims: list[Claim], profile: str) -> str:
-    """The claims table as a markdown document (the same rows as ``claims.csv``)."""
+def summary_markdown(claims: list[Claim], profile: str, provenance: dict | None = None) -> str:
+    """The claims table as a markdown document (the same rows as ``claims.csv``);
+    ``provenance`` (a :func:`saem_repro.provenance.record`) is stated at the top."""
     lines = [
         "# Section 6 claims: paper vs this replication",
         "",
+    ]
+    if provenance is not None:
+        from saem_repro.provenance import format_provenance_line
+
+        lines += [format_provenance_line(provenance), ""]
+    lines += [
         f"Configuration profile: `{profile}`."
         + (
             " This is a reduced profile: sizes are too small for the verdicts to mean "

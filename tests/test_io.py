@@ -1,0 +1,54 @@
+"""Atomic writes (saem_repro.io): temporaries of writers killed with SIGKILL are removed by
+the next write of the same file; those of live writers and of other files are not."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+
+import pandas as pd
+
+from saem_repro.io import _HOST, write_csv
+
+
+def _dead_pid() -> int:
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    return proc.pid
+
+
+def test_next_write_removes_temporaries_of_dead_writers_only(tmp_path):
+    dead, live = _dead_pid(), os.getppid()
+    orphan = tmp_path / f".t.csv.{_HOST}.{dead}.abc123.csv"
+    in_flight = tmp_path / f".t.csv.{_HOST}.{live}.def456.csv"
+    other_host = tmp_path / f".t.csv.elsewhere.{dead}.ghi789.csv"
+    other_file = tmp_path / f".u.csv.{_HOST}.{dead}.jkl012.csv"
+    for p in (orphan, in_flight, other_host, other_file):
+        p.write_text("partial")
+    write_csv(pd.DataFrame({"x": [1]}), tmp_path / "t.csv")
+    assert not orphan.exists()
+    assert in_flight.exists() and other_host.exists() and other_file.exists()
+    assert pd.read_csv(tmp_path / "t.csv")["x"].tolist() == [1]
+
+
+def test_a_sigkilled_writer_leaves_only_its_temporary_behind(tmp_path):
+    dest = tmp_path / "big.csv"
+    code = (
+        "import sys, time\n"
+        "from saem_repro.io import atomic_path\n"
+        "with atomic_path(sys.argv[1]) as tmp:\n"
+        "    tmp.write_text('half')\n"
+        "    print('writing', flush=True)\n"
+        "    time.sleep(60)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code, str(dest)], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "writing"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    left = [p.name for p in tmp_path.iterdir()]
+    assert not dest.exists() and len(left) == 1 and left[0].startswith(f".big.csv.{_HOST}.{proc.pid}.")
+    write_csv(pd.DataFrame({"x": [2]}), dest)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["big.csv"]
