@@ -319,17 +319,21 @@ def _assert_really_valid(config: dict, where: str) -> None:
     from saem_repro.models.registry import discount
     from saem_repro.workflow_config import resolve_delta
 
+    # Keys the schema lets one omit take their defaults; check what is there.
     for env, spec in config["envs"].items():
-        delta = resolve_delta(env, spec["delta"])
-        assert np.isfinite(delta) and (discount(env) < delta < 1 or spec["delta"] == "gamma"), where
-        assert all(isinstance(m, int) and not isinstance(m, bool) and m >= 1 for m in spec["ms"]), where
-        assert isinstance(spec["iterations"], int) and spec["iterations"] >= 1, where
+        if "delta" in spec:
+            delta = resolve_delta(env, spec["delta"])
+            assert np.isfinite(delta) and (discount(env) < delta < 1 or spec["delta"] == "gamma"), where
+        ms = spec.get("ms", [1])
+        assert all(isinstance(m, int) and not isinstance(m, bool) and m >= 1 for m in ms), where
+        iterations = spec.get("iterations", 1)
+        assert isinstance(iterations, int) and iterations >= 1, where
     assert config["seeds"] and all(
         isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in config["seeds"]
     )
-    t1 = config["theorem1"]
-    assert isinstance(t1["n_mc"], int) and t1["n_mc"] >= 100, where
-    for deltas in t1["deltas"].values():
+    t1 = config.get("theorem1", {})
+    assert isinstance(t1.get("n_mc", 100), int) and t1.get("n_mc", 100) >= 100, where
+    for deltas in t1.get("deltas", {}).values():
         assert all(np.isfinite(float(d)) for d in deltas), where
 
 
