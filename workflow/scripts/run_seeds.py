@@ -16,9 +16,10 @@ import argparse
 import time
 from pathlib import Path
 
-from saem_repro.io import atomic_path, write_policy_csv
+from saem_repro.io import atomic_path, provenance, write_policy_csv
 from saem_repro.learners.saem import run_saem
 from saem_repro.models import load_env
+from saem_repro.provenance import record
 
 
 def main(argv=None) -> None:
@@ -52,9 +53,12 @@ def main(argv=None) -> None:
             q0=args.q0,
             env_name=args.label,
         )
-        with atomic_path(out / f"seed{seed}.parquet") as tmp:
-            result.table.to_parquet(tmp, index=False)
-        write_policy_csv(model, result.policy, out / f"seed{seed}.policy.csv")
+        parameters = {**vars(args), "seeds": None, "seed": seed, "out_dir": None}
+        rec = record(parameters, seed=seed, models={args.label: model}, parameters=parameters)
+        with provenance(rec):  # <file>.provenance.json next to each output
+            with atomic_path(out / f"seed{seed}.parquet") as tmp:
+                result.table.to_parquet(tmp, index=False)
+            write_policy_csv(model, result.policy, out / f"seed{seed}.policy.csv")
         print(
             f"{args.label} m={args.m} seed={seed}: final value {result.table['value'].iloc[-1]:.6g} "
             f"({time.perf_counter() - t0:.2f} s)",
