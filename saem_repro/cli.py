@@ -92,6 +92,11 @@ def _int_option(parser, flag: str, low: int, high: int | None = None, **kwargs) 
     parser.add_argument(flag, type=_int_type(flag, low, high), **kwargs)
 
 
+def _flag(parser, flag: str, help: str) -> None:
+    """``parser.add_argument(flag, ...)`` for an on/off switch, off by default."""
+    parser.add_argument(flag, action="store_true", help=help)
+
+
 def _int_type(name: str, low: int, high: int | None = None):
     """An integer option in ``[low, high]``."""
     return _checked_type(name, int, "an integer", check_int, low=low, high=high)
@@ -111,8 +116,14 @@ def _build_parser() -> _Parser:
     parser.add_argument("--version", action="version", version=f"saem-repro {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
 
-    def command(name: str, summary: str, description: str) -> _Parser:
-        return sub.add_parser(name, help=summary, description=description, formatter_class=_Formatter)
+    def command(name: str, summary: str, description: str, *, env: bool = False) -> _Parser:
+        # evaluate and solve take the same --env first; run's --env lists the envs' descriptions
+        cmd = sub.add_parser(name, help=summary, description=description, formatter_class=_Formatter)
+        if env:
+            cmd.add_argument(
+                "--env", required=True, help=f"a built-in env ({', '.join(EXPERIMENTS)}) or a .pomdp file"
+            )
+        return cmd
 
     builtins = "; ".join(f"{e.name}: {e.description}" for e in EXPERIMENTS.values())
     iters = ", ".join(f"{e.iterations} for {e.name}" for e in EXPERIMENTS.values())
@@ -207,17 +218,13 @@ def _build_parser() -> _Parser:
         default=None,
         help="env name recorded in the table (default: the built-in name or the model's name)",
     )
-    run.add_argument(
-        "--no-progress", action="store_true", help="never show a progress bar (default: shown on a terminal)"
-    )
+    _flag(run, "--no-progress", "never show a progress bar (default: shown on a terminal)")
 
     ev = command(
         "evaluate",
         "print the exact value of a stored policy",
         "The exact value of a policy stored by `run --policy-out`, in the model's reward units.",
-    )
-    ev.add_argument(
-        "--env", required=True, help=f"a built-in env ({', '.join(EXPERIMENTS)}) or a .pomdp file"
+        env=True,
     )
     ev.add_argument("--policy", required=True, help="tidy policy table (.csv: input, action, probability)")
 
@@ -228,9 +235,7 @@ def _build_parser() -> _Parser:
         "(row o0: the project's convention, a first observation before the first action;\n"
         "row b0: the literature's, acting at the start distribution), the greedy policy\n"
         "simulated, and the alpha-vectors. Values are in the model's reward units.",
-    )
-    solve.add_argument(
-        "--env", required=True, help=f"a built-in env ({', '.join(EXPERIMENTS)}) or a .pomdp file"
+        env=True,
     )
     solve.add_argument(
         "--seconds",
@@ -276,9 +281,7 @@ def _build_parser() -> _Parser:
         default=None,
         help="also print the hash of this workflow configuration (default: none)",
     )
-    info.add_argument(
-        "--json", action="store_true", help="print the record as JSON (default: aligned key-value lines)"
-    )
+    _flag(info, "--json", "print the record as JSON (default: aligned key-value lines)")
     return parser
 
 
