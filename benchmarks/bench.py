@@ -67,6 +67,8 @@ TARGET_FLOOR_RATIO = "<=4"  # kernel time / RNG floor time
 TARGET_PARALLEL = ">=1.7"  # 2-thread speed-up at m >= 1e4
 TARGET_EVAL_S = "<=0.002"  # one exact evaluation
 TARGET_BIT_IDENTICAL = "==1"
+TARGET_KERNEL_RATE = ">=130000000"  # env steps/s, Hallway, one thread (<= 7.7 ns/step)
+TARGET_SAEM_RATE = ">=30000"  # SAEM iterations/s, Hallway, m = 10, learning only
 
 COLUMNS = [
     "benchmark",
@@ -105,6 +107,7 @@ class Config:
         self.parallel_ms = [10_000] if quick else [10_000, 100_000]
         self.floor_ms = [10_000] if quick else [10_000, 100_000]
         self.eval_min_time = 0.05 if quick else 0.2
+        self.saem_ms = [10, 1000] if quick else [10, 100, 1000]
 
 
 # -- helpers ------------------------------------------------------------------------------
@@ -244,10 +247,10 @@ def _kernel_used(sampler: SaemSampler, m: int) -> str:
     """Which kernel the sampler's default choice runs for ``m`` trajectories (for notes)."""
     min_steps = getattr(sampler_module, "PARALLEL_MIN_STEPS", None)
     if not HAS_PARALLEL_FLAG or min_steps is None:
-        return "statistic_kernel"
+        return "statistic_parallel"
     steps = m * (sampler.horizon + 1 if sampler.variant == "finite" else 1.0 / (1.0 - sampler.delta))
     threaded = steps >= min_steps and numba.get_num_threads() > 1
-    return "statistic_kernel" if threaded else "statistic_kernel_serial"
+    return "statistic_parallel" if threaded else "statistic_serial"
 
 
 # -- 1. throughput ------------------------------------------------------------------------
@@ -444,7 +447,7 @@ def bench_rng_floor(rows: Rows, cfg: Config, models: dict) -> None:
                 tail = np.empty(rest)
                 n_calls = max(1, min(n, 1 << 22) // XOSHIRO_CHUNK)
                 ukey = np.uint64(key)
-                kernels.uniforms_kernel(ukey, 0, XOSHIRO_CHUNK)
+                kernels.uniforms(ukey, 0, XOSHIRO_CHUNK)
 
                 def chunked():
                     for _ in range(full):
@@ -453,7 +456,7 @@ def bench_rng_floor(rows: Rows, cfg: Config, models: dict) -> None:
 
                 def xoshiro(size):
                     for i in range(n_calls):  # each output dropped at once: memory is reused
-                        kernels.uniforms_kernel(ukey, i, size)
+                        kernels.uniforms(ukey, i, size)
 
                 contenders = {
                     "kernel": lambda: _statistic(kern, pol, m, key, parallel=False),
@@ -500,7 +503,7 @@ def bench_rng_floor(rows: Rows, cfg: Config, models: dict) -> None:
                     "xoshiro_ns_per_uniform",
                     1e9 * t_x,
                     "ns",
-                    note=f"kernels.uniforms_kernel, {n_calls} calls of {XOSHIRO_CHUNK}, call cost removed",
+                    note=f"kernels.uniforms, {n_calls} calls of {XOSHIRO_CHUNK}, call cost removed",
                 )
                 add("xoshiro_ns_per_step", 1e9 * t_x * n / steps, "ns", note="the kernel's own RNG share")
                 add("kernel_over_floor_chunked", t_kernel / t_chunk, "x", TARGET_FLOOR_RATIO)
@@ -645,6 +648,280 @@ def bench_parallel(rows: Rows, cfg: Config, models: dict) -> bool:
     finally:
         _set_threads(numba.config.NUMBA_NUM_THREADS)
     return all_identical
+
+
+# -- side by side: kernel, straightforward Numba, plain Python, RNG floor ----------------
+
+
+def bench_side_by_side(rows: Rows, cfg: Config, models: dict) -> None:
+    """One thread, the same key set for every contender, timed in turn in every round.
+
+    ``kernel``: :func:`kernels.statistic_serial` (what :meth:`SaemSampler.statistic` runs on
+    one thread); ``naive``: :func:`naive_kernel.naive_statistic` (NumPy's generator inside
+    njit, searchsorted over cumulative rows); ``floor``: the kernel's own generator drawing
+    the words the kernel drew, per trajectory stream (:func:`naive_kernel.words_floor`);
+    ``reference``: plain Python on ``cfg.reference_cap`` trajectories, rate extrapolated.
+    """
+    try:  # run as a script: this folder is on sys.path
+        from naive_kernel import naive_inputs, naive_statistic, words_floor
+    except ImportError:
+        from benchmarks.naive_kernel import naive_inputs, naive_statistic, words_floor
+
+    _set_threads(1)
+    try:
+        for env, model in models.items():
+            delta = ENV_DELTAS[env]
+            kern = SaemSampler(model, delta=delta)
+            pol = model.uniform_policy()
+            tables = kern.policy_tables(pol)
+            naive_args = naive_inputs(model, pol, delta)
+            ref = ReferenceSampler(model)
+            for m in cfg.floor_ms:
+                keys = [np.uint64(iteration_key(11, k)) for k in range(cfg.repeats)]
+                counts = []
+                for key in keys:
+                    lens = kernels.lengths(key, m, kern.variant_params)
+                    counts.append(np.array([kern.uniforms_used(int(T) + 1, 1) for T in lens], dtype=np.int64))
+                kernel_call = lambda j: kernels.statistic_serial(  # noqa: E731
+                    kern.model_tables, tables, kern.variant_params, keys[j], m
+                )
+                naive_call = lambda j: naive_statistic(j + 1, m, *naive_args)  # noqa: E731
+                floor_call = lambda j: words_floor(keys[j], counts[j])  # noqa: E731
+                for fn in (kernel_call, naive_call, floor_call):
+                    fn(0)  # compile / warm up
+                best = {"kernel": np.inf, "naive": np.inf, "floor": np.inf}
+                for _ in range(max(cfg.repeats, 5)):
+                    for j in range(len(keys)):
+                        steps_kernel = int(kernels.lengths(keys[j], m, kern.variant_params).sum()) + m
+                        for name, fn in (
+                            ("kernel", kernel_call),
+                            ("naive", naive_call),
+                            ("floor", floor_call),
+                        ):
+                            gc.disable()
+                            try:
+                                t0 = time.perf_counter()
+                                res = fn(j)
+                                dt = time.perf_counter() - t0
+                            finally:
+                                gc.enable()
+                            steps = int(res[1]) if name == "naive" else steps_kernel
+                            best[name] = min(best[name], dt / steps)
+                # Plain Python: sampling plus the O(T^2) statistic, on a subset.
+                m_sub = min(m, cfg.reference_cap)
+                ref_best = np.inf
+                for k in range(cfg.reference_repeats):
+                    rng = random.Random(3000 + k)
+                    t0 = time.perf_counter()
+                    trajs = reference_sample_trajectories(ref, pol, m_sub, rng, "infinite", delta)
+                    reference_statistic(
+                        trajs, model.n_policy_inputs, model.n_actions, "infinite", model.discount, delta
+                    )
+                    ref_best = min(ref_best, (time.perf_counter() - t0) / sum(len(t[0]) for t in trajs))
+                best["reference"] = ref_best
+                words = float(np.mean([c.sum() for c in counts])) / (
+                    np.mean([int(kernels.lengths(k, m, kern.variant_params).sum()) + m for k in keys])
+                )
+                for name, per_step in best.items():
+                    extrap = name == "reference" and m_sub < m
+                    note = {
+                        "kernel": "kernels.statistic_serial (packed tables, 4 lanes)",
+                        "naive": "np.random in njit, searchsorted on cumulative rows, one trajectory at a time",
+                        "floor": f"xoshiro256** words only, {words:.2f} words/step as the kernel",
+                        "reference": f"plain Python, {m_sub} trajectories timed",
+                    }[name]
+                    rows.add(
+                        "side_by_side",
+                        env,
+                        m,
+                        name,
+                        1,
+                        "ns_per_step_best",
+                        1e9 * per_step,
+                        "ns",
+                        extrapolated=extrap,
+                        note=note,
+                    )
+                    rows.add(
+                        "side_by_side",
+                        env,
+                        m,
+                        name,
+                        1,
+                        "steps_per_s_best",
+                        1.0 / per_step,
+                        "steps/s",
+                        target=TARGET_KERNEL_RATE if (name == "kernel" and env == "hallway") else "",
+                        extrapolated=extrap,
+                        note=note,
+                    )
+                    if name != "kernel":
+                        rows.add(
+                            "side_by_side",
+                            env,
+                            m,
+                            name,
+                            1,
+                            "kernel_speedup",
+                            per_step / best["kernel"],
+                            "x",
+                            extrapolated=extrap,
+                            note=f"{name} time / kernel time",
+                        )
+                rows.add("side_by_side", env, m, "kernel", 1, "words_per_step", words, "words")
+    finally:
+        _set_threads(numba.config.NUMBA_NUM_THREADS)
+
+
+# -- SAEM iterations per second (learning only) -----------------------------------------
+
+
+def bench_saem_iterations(rows: Rows, cfg: Config, models: dict) -> None:
+    """Iterations/s of :func:`run_saem` (compiled iteration: sampling, eq. 38, eq. 40 and
+    the rebuilt policy tables) from ``wall_time_s``, the learning time, with only the
+    first and the last iterate evaluated (``eval_every``); and of the same iterations
+    written as a Python loop (``sampler.statistic`` + ``saem_update_q`` + ``policy_from_q``)."""
+    from saem_repro.learners.saem import parse_schedule, policy_from_q, run_saem, saem_update_q
+
+    budget = 0.3 if cfg.quick else 1.5  # seconds of iterations per measurement
+    for env, model in models.items():
+        delta = ENV_DELTAS[env]
+        for m in cfg.saem_ms:
+            sampler = SaemSampler(model, delta=delta)
+            n = 20
+            run_saem(model, m, 2, 0, delta=delta, eval_every=2)  # compile / warm up
+            while True:
+                t = run_saem(model, m, n, 0, delta=delta, eval_every=n).table["wall_time_s"].iloc[-1]
+                if t > budget / 3 or n > 10**6:
+                    break
+                n *= 4
+            best = np.inf
+            for rep in range(3):
+                table = run_saem(model, m, n, rep, delta=delta, eval_every=n).table
+                best = min(best, table["wall_time_s"].iloc[-1] / n)
+            rows.add(
+                "saem_iterations",
+                env,
+                m,
+                "compiled",
+                numba.get_num_threads(),
+                "iterations_per_s_best",
+                1.0 / best,
+                "it/s",
+                target=TARGET_SAEM_RATE if (env == "hallway" and m == 10) else "",
+                note=f"run_saem, {n} iterations, evaluation excluded",
+            )
+            # The same iterations as a Python loop.
+            steps = parse_schedule("constant:1")
+            n_py = max(5, min(n, int(budget / 3 / max(best, 1e-7))) // 4)
+            py_best = np.inf
+            for rep in range(3):
+                policy = model.uniform_policy()
+                q = np.zeros_like(policy)
+                t0 = time.perf_counter()
+                for k in range(1, n_py + 1):
+                    res = sampler.statistic(policy, m, iteration_key(rep, k))
+                    q = saem_update_q(q, res.S, steps(k))
+                    policy = policy_from_q(q, policy)
+                py_best = min(py_best, (time.perf_counter() - t0) / n_py)
+            rows.add(
+                "saem_iterations",
+                env,
+                m,
+                "python-loop",
+                numba.get_num_threads(),
+                "iterations_per_s_best",
+                1.0 / py_best,
+                "it/s",
+                note=f"{n_py} iterations, same pieces in Python",
+            )
+            rows.add(
+                "saem_iterations",
+                env,
+                m,
+                "compiled",
+                numba.get_num_threads(),
+                "speedup_vs_python_loop",
+                py_best / best,
+                "x",
+            )
+
+
+# -- alias-table memory -----------------------------------------------------------------
+
+
+def _sparse_model(n_states: int, seed: int = 0):
+    """A generated sparse POMDP: 4 actions, 3 successors per transition row except 1 %
+    of the rows (a reset) with 100, 8 observations with 2 per state, action-independent."""
+    from saem_repro.models.tabular import TabularModel
+
+    rng = np.random.default_rng(seed)
+    A, O = 4, 8
+    P = np.zeros((A, n_states, n_states))
+    for a in range(A):
+        for s in range(n_states):
+            k = 100 if rng.random() < 0.01 else 3
+            idx = rng.choice(n_states, size=min(k, n_states), replace=False)
+            P[a, s, idx] = rng.dirichlet(np.ones(idx.size))
+    Z = np.zeros((n_states, O))
+    for s in range(n_states):
+        idx = rng.choice(O, size=2, replace=False)
+        Z[s, idx] = rng.dirichlet(np.ones(2))
+    R = rng.random((A, n_states, n_states)) * (P > 0)
+    start = rng.dirichlet(np.ones(n_states))
+    return TabularModel(
+        P=P, R=R, start=start, discount=0.95, O=np.broadcast_to(Z, (A, n_states, O)), name=f"sparse{n_states}"
+    )
+
+
+def bench_memory(rows: Rows, cfg: Config, models: dict) -> None:
+    """Bytes of the packed alias tables against the non-zeros they represent, and the
+    previous fixed-width format (16 bytes per column, every row as wide as the widest)."""
+    from saem_repro.sampling.legacy import legacy_tables
+
+    cases = dict(models)
+    for n in (100, 300) if cfg.quick else (100, 300, 1000):
+        cases[f"sparse{n}"] = _sparse_model(n)
+    for env, model in cases.items():
+        sampler = SaemSampler(model, delta=ENV_DELTAS.get(env, 0.99))
+        mem = sampler.table_bytes()
+        _, (thr, out, alt), _ = legacy_tables(model)
+        old = thr.nbytes + out.nbytes + alt.nbytes
+        rows.add(
+            "memory",
+            env,
+            0,
+            "packed",
+            1,
+            "model_table_bytes",
+            mem["model"],
+            "B",
+            note=f"{mem['model_nnz']} non-zeros (start, P, O, Z0)",
+        )
+        rows.add("memory", env, 0, "packed", 1, "bytes_per_nonzero", mem["model"] / mem["model_nnz"], "B")
+        rows.add(
+            "memory",
+            env,
+            0,
+            "packed",
+            1,
+            "policy_table_bytes",
+            mem["policy"],
+            "B",
+            note="uniform policy (with the joint (o, u) rows when O is action-independent)",
+        )
+        rows.add(
+            "memory",
+            env,
+            0,
+            "fixed-width",
+            1,
+            "model_table_bytes",
+            old,
+            "B",
+            note="previous format: 8+4+4 bytes per column, rows padded to the widest",
+        )
+        rows.add("memory", env, 0, "fixed-width", 1, "bytes_per_nonzero", old / mem["model_nnz"], "B")
 
 
 # -- 4. exact evaluation ------------------------------------------------------------------
@@ -795,7 +1072,7 @@ def bench_jit(rows: Rows, cfg: Config) -> None:
                 "first_trajectories_call_s",
                 res["first_trajectories_s"],
                 "s",
-                note="sample_trajectories: lengths_kernel, trajectories_kernel",
+                note="sample_trajectories: lengths, trajectories",
             )
             for name, k in res["kernels"].items():
                 if k["hits"] + k["misses"] == 0:
@@ -948,7 +1225,16 @@ def report(frame: pd.DataFrame, machine: dict) -> str:
     return "\n".join(lines)
 
 
-SECTIONS = ("throughput", "rng_floor", "parallel", "evaluation", "jit")
+SECTIONS = (
+    "side_by_side",
+    "saem_iterations",
+    "memory",
+    "throughput",
+    "rng_floor",
+    "parallel",
+    "evaluation",
+    "jit",
+)
 
 
 def main(argv=None) -> int:
@@ -975,7 +1261,13 @@ def main(argv=None) -> int:
     for section in sections:
         t0 = time.perf_counter()
         print(f"[bench] {section} ...", file=sys.stderr, flush=True)
-        if section == "throughput":
+        if section == "side_by_side":
+            bench_side_by_side(rows, cfg, models)
+        elif section == "saem_iterations":
+            bench_saem_iterations(rows, cfg, models)
+        elif section == "memory":
+            bench_memory(rows, cfg, models)
+        elif section == "throughput":
             bench_throughput(rows, cfg, models)
         elif section == "rng_floor":
             bench_rng_floor(rows, cfg, models)

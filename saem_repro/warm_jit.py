@@ -43,11 +43,12 @@ def warm_jit():
     """Compile, or load from Numba's on-disk cache, every kernel signature the workflow uses.
 
     Runs each code path once on a small problem, in this order: :meth:`SaemSampler.statistic`
-    (with the sampler's :func:`~saem_repro.sampling.kernels.build_alias` tables) on the chain MDP and
+    (with the sampler's packed tables, :func:`~saem_repro.sampling.kernels.pack_table`) on the chain MDP and
     on the Hallway POMDP for each variant (``"infinite"`` with the workflow's ``delta``,
     ``"finite"``, ``"terminal"``), :meth:`SaemSampler.sample_trajectories`, the exact
-    evaluation used by the SAEM loop (:func:`saem_repro.evaluation.exact.make_value_function`)
-    and :func:`~saem_repro.sampling.kernels.uniforms_kernel`.
+    evaluation used by the SAEM loop (:func:`saem_repro.evaluation.exact.make_value_function`),
+    the compiled SAEM iteration (two iterations of :func:`saem_repro.learners.saem.run_saem`)
+    and :func:`~saem_repro.sampling.kernels.uniforms`.
 
     Returns a :class:`pandas.DataFrame` with one row per ``(kernel, model, variant)``:
     ``seconds`` (wall time of the call), ``cache_hits`` / ``cache_misses`` (overloads of
@@ -60,6 +61,7 @@ def warm_jit():
     import pandas as pd
 
     from saem_repro.evaluation import exact as evaluation
+    from saem_repro.learners.saem import run_saem
     from saem_repro.models.registry import EXPERIMENTS
 
     # The registry's settings (also the workflow's): chain with delta = gamma, Hallway 0.99.
@@ -96,7 +98,8 @@ def warm_jit():
             "sample_trajectories", model.name, "infinite", lambda: sampler.sample_trajectories(policy, 8, 1)
         )
         timed("evaluation", model.name, "", lambda: evaluation.make_value_function(model)(policy))
-    timed("uniforms", "", "", lambda: kernels.uniforms_kernel(np.uint64(1), 0, 4))
+        timed("saem_loop", model.name, "infinite", lambda: run_saem(model, 8, 2, 0, delta=delta))
+    timed("uniforms", "", "", lambda: kernels.uniforms(np.uint64(1), 0, 4))
     return pd.DataFrame(
         rows, columns=["kernel", "model", "variant", "seconds", "cache_hits", "cache_misses", "source"]
     )

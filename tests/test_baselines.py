@@ -15,7 +15,7 @@ from saem_repro.learners.baselines.reference import reference_run
 from saem_repro.learners.baselines.runner import _hyper
 from saem_repro.models import chain
 from saem_repro.planners.mdp import optimal_mdp
-from saem_repro.sampling import kernels as sk
+from saem_repro.sampling import legacy as sk
 from saem_repro.sampling.sampler import SaemSampler, iteration_key
 
 HYPER = {

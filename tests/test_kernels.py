@@ -27,7 +27,7 @@ from saem_repro.cli import main
 from saem_repro.models import chain, hallway
 from saem_repro.models.tabular import TabularModel
 from saem_repro.oracles.expected_statistic import expected_statistic
-from saem_repro.oracles.reference import reference_statistic
+from saem_repro.oracles.reference import reference_statistic, replay_trajectories
 from saem_repro.sampling import kernels
 from saem_repro.sampling.sampler import SaemSampler, iteration_key
 from saem_repro.warm_jit import warm_jit
@@ -318,7 +318,7 @@ def test_length_distribution_is_geometric(variant, delta):
 def test_uniforms_range_moments_and_independence():
     n = 100_000
     key = np.uint64(iteration_key(1, 1))
-    u = kernels.uniforms_kernel(key, 0, n)
+    u = kernels.uniforms(key, 0, n)
     assert u.min() >= 0.0 and u.max() < 1.0
     scaled = u * 2.0**53
     assert np.array_equal(scaled, np.floor(scaled))  # 53-bit values
@@ -327,14 +327,14 @@ def test_uniforms_range_moments_and_independence():
     assert abs(u.var() - 1 / 12) < 5 * math.sqrt((1 / 80 - 1 / 144) / n)
     assert stats.kstest(u, "uniform").pvalue > ALPHA
     # A prefix of a stream is the stream's start (the stream does not depend on n).
-    np.testing.assert_array_equal(kernels.uniforms_kernel(key, 0, 10), u[:10])
+    np.testing.assert_array_equal(kernels.uniforms(key, 0, 10), u[:10])
 
     # Neighbouring trajectory indices, neighbouring keys (one bit apart), and lag 1 within
     # a stream: |corr| < 5 / sqrt(n) (the SE of a correlation of independent variables).
     others = [
-        kernels.uniforms_kernel(key, 1, n),
-        kernels.uniforms_kernel(key, 2, n),
-        kernels.uniforms_kernel(key ^ np.uint64(1), 0, n),
+        kernels.uniforms(key, 1, n),
+        kernels.uniforms(key, 2, n),
+        kernels.uniforms(key ^ np.uint64(1), 0, n),
     ]
     limit = 5 / math.sqrt(n)
     for v in others:
@@ -344,50 +344,11 @@ def test_uniforms_range_moments_and_independence():
     assert abs(np.corrcoef(u[:-1], u[1:])[0, 1]) < limit
 
 
-def _draw(threshold, outcome, alternative, offset: int, width: int, u: float) -> int:
-    """Pure-Python alias draw (``kernels.alias_draw``'s documented rule)."""
-    v = u * width
-    j = min(int(v), width - 1)
-    k = offset + j
-    return int(outcome[k]) if v - j < threshold[k] else int(alternative[k])
-
-
 def replay(sampler: SaemSampler, policy, key: int, i: int):
-    """Trajectory ``i`` re-drawn in Python from ``uniforms_kernel`` in the documented order
-    (kernels module docstring); returns ``(inputs, actions, rewards, draws used)``."""
-    thr, out, alt = sampler._tables
-    start_off, start_w, p_off, p_w, o_off, o_w, z_off, z_w = (int(v) for v in sampler._layout)
-    pthr, pout, palt, pw = sampler._policy_tables(policy)
-    r01 = sampler.model.scaled_rewards()
-    S = sampler.model.n_states
-    draws = iter(kernels.uniforms_kernel(np.uint64(key), i, 100_000))
-    used = 0
-
-    def draw():
-        nonlocal used
-        used += 1
-        return float(next(draws))
-
-    if sampler.variant == "finite":
-        T = sampler.horizon
-    else:
-        T = math.floor(math.log1p(-draw()) / math.log(sampler.delta))
-    s = _draw(thr, out, alt, start_off, start_w, draw())
-    x = _draw(thr, out, alt, z_off + s * z_w, z_w, draw()) if sampler.model.is_pomdp else s
-    inputs, actions, rewards = [], [], []
-    for t in range(T + 1):
-        a = _draw(pthr, pout, palt, x * pw, pw, draw())
-        s_next = _draw(thr, out, alt, p_off + (a * S + s) * p_w, p_w, draw())
-        inputs.append(x)
-        actions.append(a)
-        rewards.append(r01[a, s, s_next])
-        s = s_next
-        if sampler.model.is_pomdp:
-            if t < T:
-                x = _draw(thr, out, alt, o_off + (a * S + s) * o_w, o_w, draw())
-        else:
-            x = s
-    return inputs, actions, rewards, used
+    """Trajectory ``i`` re-drawn in plain Python from the documented streams
+    (:func:`saem_repro.oracles.reference.replay_trajectories`); returns ``(inputs,
+    actions, rewards, draws used)``."""
+    return replay_trajectories(sampler, policy, i + 1, key)[i]
 
 
 @pytest.mark.parametrize(
@@ -540,32 +501,34 @@ def test_build_alias_reproduces_row_probabilities():
 
 
 def test_alias_draw_frequencies_on_a_uniform_grid():
-    """On the grid ``u = (k + 1/2) / N`` each column gets ``N/width`` points and its
-    threshold splits them, so frequencies equal the probabilities to within ``width / N``;
-    zero-probability outcomes (and the padding of narrower rows) are never drawn."""
+    """On the grid of words ``hi = (k + 1/2) 2^32 / N`` (the column half) times
+    ``lo = (l + 1/2) 2^32 / N2`` (the keep/alias half) each column gets ``N/width`` values
+    of ``hi`` and its threshold splits the ``lo`` values, so frequencies equal the
+    probabilities to within ``width / N`` (plus ``1 / N2``); zero-probability outcomes
+    (and the padding of narrower rows) are never drawn. The second table has more rows
+    than 8 wide ones, so its wide row goes to the overflow area."""
     from saem_repro.sampling.sampler import _alias_table
 
     rows = np.array([[0.25, 0.0, 0.75, 0.0, 0.0, 0.0], [0.05, 0.3, 1e-9, 0.0, 0.15, 0.5]])
-    table = _alias_table("test", rows)
-    assert table.width == 5
-    N = 20_000
-    for r, row in enumerate(rows):
-        picks = np.array(
-            [
-                kernels.alias_draw(
-                    table.threshold,
-                    table.outcome,
-                    table.alternative,
-                    r * table.width,
-                    table.width,
-                    (k + 0.5) / N,
-                )
-                for k in range(N)
-            ]
-        )
-        freq = np.bincount(picks, minlength=row.size) / N
-        assert np.all(freq[row == 0] == 0)
-        np.testing.assert_allclose(freq, row / row.sum(), rtol=0, atol=table.width / N)
+    narrow = np.zeros((9, 6))
+    narrow[:, 0] = 1.0
+    narrow[:8, 1] = 1.0  # eight rows of width 2; the ninth gets row 2 below (width 5)
+    wide_rows = np.vstack([narrow[:8], rows[1:]])
+    N, N2 = 2000, 64
+    his = ((np.arange(N) + 0.5) * 2.0**32 / N).astype(np.uint64)
+    los = ((np.arange(N2) + 0.5) * 2.0**32 / N2).astype(np.uint64)
+    words = ((his[:, None] << np.uint64(32)) | los[None, :]).ravel()
+    for table_rows, tested, expect_width in ((rows, (0, 1), 5), (wide_rows, (0, 8), 2)):
+        table = _alias_table("test", table_rows)
+        assert table.width == expect_width
+        for r in tested:
+            row = table_rows[r]
+            picks = np.array(
+                [kernels.draw_outcome(table.entries, r * table.width, table.width, int(w)) for w in words]
+            )
+            freq = np.bincount(picks, minlength=row.size) / picks.size
+            assert np.all(freq[row == 0] == 0)
+            np.testing.assert_allclose(freq, row / row.sum(), rtol=0, atol=table.width / N + 1 / N2)
 
 
 # ------------------------------------------------------------------------------------------
@@ -659,6 +622,7 @@ def _check_report(report: pd.DataFrame) -> None:
             assert ("statistic", model, variant) in keys
         assert ("sample_trajectories", model, "infinite") in keys
         assert ("evaluation", model, "") in keys
+        assert ("saem_loop", model, "infinite") in keys
     assert (report["seconds"] >= 0).all()
     expected_source = np.where(
         report["cache_misses"] > 0, "compiled", np.where(report["cache_hits"] > 0, "cache", "none")
@@ -708,7 +672,7 @@ def test_warm_jit_cli_prints_the_table(capsys):
         "cache_misses",
         "source",
     ]
-    assert len(lines) == 1 + 17  # header + one row per (kernel, model, variant) of warm_jit
+    assert len(lines) == 1 + 19  # header + one row per (kernel, model, variant) of warm_jit
 
 
 @pytest.mark.parametrize("env", ["chain", "hallway"])
@@ -725,3 +689,114 @@ def test_serial_and_parallel_kernels_are_bit_identical(env):
         a = sampler.statistic(policy, m, 99, parallel=False)
         b = sampler.statistic(policy, m, 99, parallel=True)
         assert a.S.tobytes() == b.S.tobytes() and a.env_steps == b.env_steps
+
+
+# ------------------------------------------------------------------------------------------
+# A POMDP whose observations depend on the action (the kernels' two-draw observe-act path)
+# ------------------------------------------------------------------------------------------
+def test_action_dependent_observations_reference_and_expectation(one_thread):
+    """On a random POMDP with action-dependent ``O`` (Hallway's observations are
+    action-independent and take the joint path): the replayed streams equal the kernel's
+    trajectories, the statistic equals the O(T^2) definition on them, and over 100 keys
+    its mean is within 5 SE of the exact expectation (the bound of
+    :func:`test_monte_carlo_mean_matches_expected_statistic`)."""
+    from tests.conftest import random_model
+
+    model = random_model(17, S=5, A=3, n_obs=4, gamma=0.8, action_dependent_O=True)
+    sampler = SaemSampler(model, delta=0.9)
+    assert sampler.obs_kind == kernels.OBS_ACTION
+    policy = 0.5 * model.uniform_policy() + 0.5 * random_policy(model, np.random.default_rng(3))
+    key = iteration_key(5, 1)
+    trajectories = sampler.sample_trajectories(policy, 200, key)
+    replayed = replay_trajectories(sampler, policy, 200, key)
+    for tr, (inputs, actions, rewards, _) in zip(trajectories, replayed):
+        np.testing.assert_array_equal(tr.inputs, inputs)
+        np.testing.assert_array_equal(tr.actions, actions)
+        np.testing.assert_array_equal(tr.rewards, rewards)
+    env_steps = sum(len(tr.inputs) for tr in trajectories)
+    assert sampler.uniforms_used(env_steps, 200) == sum(r[3] for r in replayed)
+    ref = np.array(
+        reference_statistic(trajectories, sampler.n_inputs, sampler.n_actions, "infinite", 0.8, delta=0.9)
+    )
+    np.testing.assert_allclose(sampler.statistic(policy, 200, key).S, ref, rtol=1e-12, atol=0)
+
+    n_keys = 100
+    samples = np.stack([sampler.statistic(policy, 500, iteration_key(2010, k)).S for k in range(n_keys)])
+    exact = expected_statistic(model, policy, variant="infinite", delta=0.9)
+    se = samples.std(axis=0, ddof=1) / math.sqrt(n_keys)
+    tested = exact.S >= MC_MIN_RELATIVE * exact.S.max()
+    assert exact.S[tested].sum() >= 0.9 * exact.S.sum()
+    bad = tested & (np.abs(samples.mean(axis=0) - exact.S) > 5.0 * se + exact.truncation_bound)
+    assert not bad.any(), np.argwhere(bad)
+
+
+# ------------------------------------------------------------------------------------------
+# The compiled SAEM iteration (saem_repro.learners.saem_kernels) == the Python loop
+# ------------------------------------------------------------------------------------------
+def _python_saem(model, m, iterations, seed, schedule, **kwargs):
+    """Section 5.2 written with the Python pieces: sampler.statistic, eq. 38, eq. 40."""
+    from saem_repro.learners.saem import parse_schedule, policy_from_q, saem_update_q
+
+    sampler = SaemSampler(model, **kwargs)
+    steps = parse_schedule(schedule)
+    policy = model.uniform_policy()
+    q = np.zeros_like(policy)
+    policies, env_steps = [policy], [0]
+    for k in range(1, iterations + 1):
+        result = sampler.statistic(policy, m, iteration_key(seed, k))
+        q = saem_update_q(q, result.S, steps(k))
+        policy = policy_from_q(q, policy)
+        policies.append(policy)
+        env_steps.append(env_steps[-1] + result.env_steps)
+    return np.stack(policies), q, env_steps
+
+
+@pytest.mark.parametrize(
+    "name, m, schedule, kwargs, eval_every",
+    [
+        ("chain", 10, "constant:1", {}, 1),
+        ("chain", 50, "power:0.6", {"variant": "terminal"}, 4),
+        ("hallway", 10, "burnin:3,power:0.7", {"delta": 0.99}, 1),
+        ("hallway", 300, "constant:0.5", {"variant": "finite", "horizon": 20}, 5),
+        # >= PARALLEL_MIN_STEPS expected steps: the threaded kernel's branch (2 threads).
+        ("hallway", 300, "constant:0.5", {"delta": 0.99}, 3),
+    ],
+)
+def test_compiled_saem_loop_equals_the_python_loop(name, m, schedule, kwargs, eval_every):
+    """Policies of every iteration, the final Q and the cumulative env steps are
+    bit-identical, for every variant and kinds of schedule, with ``eval_every`` (which
+    chunks the compiled calls differently) and on the threaded branch."""
+    from saem_repro.learners.saem import run_saem
+
+    model = MODELS[name]
+    iterations = 12
+    want_pi, want_q, want_steps = _python_saem(model, m, iterations, 7, schedule, **kwargs)
+    got = run_saem(
+        model, m, iterations, 7, schedule=schedule, keep_policies=True, eval_every=eval_every, **kwargs
+    )
+    assert got.policies.tobytes() == want_pi.tobytes()
+    assert got.q.tobytes() == want_q.tobytes()
+    table = got.table.set_index("iteration")
+    assert [int(table.loc[k, "env_steps"]) for k in table.index] == [want_steps[k] for k in table.index]
+    assert list(table.index) == sorted({0, iterations, *range(0, iterations + 1, eval_every)})
+
+
+def test_seed_sequence_key_equals_numpy():
+    """The compiled iteration keys are numpy's SeedSequence keys (iteration_key)."""
+    rng = np.random.default_rng(0)
+    cases = [(0, 0), (1, 0), (2**32 - 1, 5), (2**32, 7), (2**63 + 5, 2**40 + 3), (2**64 - 1, 2**64 - 1)]
+    cases += [(int(rng.integers(0, 2**63)), int(rng.integers(0, 2**33))) for _ in range(200)]
+    for seed, k in cases:
+        assert int(kernels.seed_sequence_key(np.uint64(seed), np.uint64(k))) == iteration_key(seed, k), (
+            seed,
+            k,
+        )
+
+
+def test_row_sums_are_numpys_pairwise_sums():
+    from saem_repro.learners.saem_kernels import row_sums
+
+    rng = np.random.default_rng(1)
+    for n in [*range(1, 140), 257, 1000]:
+        q = rng.exponential(size=(3, n)) * 10.0 ** rng.uniform(-5, 5, size=(3, n))
+        assert row_sums(q).tobytes() == q.sum(axis=1).tobytes(), n

@@ -64,14 +64,19 @@ def test_mean_matches_expected_statistic(models, env, variant, delta, horizon, m
 
 
 @pytest.mark.parametrize("env, delta", [("chain", None), ("hallway", 0.99)])
-def test_consumes_the_kernels_number_of_uniforms(models, env, delta):
-    """One ``Generator`` uniform per draw, as many as ``SaemSampler.uniforms_used``:
-    the generator's state afterwards equals that of a twin that drew exactly that many."""
+def test_consumes_the_documented_number_of_uniforms(models, env, delta):
+    """One ``Generator`` uniform per draw, as many as ``VectorizedSampler.uniforms_used``
+    (for an MDP the kernels' number of words): the generator's state afterwards equals
+    that of a twin that drew exactly that many."""
     model = models[env]
     vec = VectorizedSampler(model, delta=delta)
     rng, twin = np.random.default_rng(3), np.random.default_rng(3)
     res = vec.statistic(model.uniform_policy(), 500, rng)
-    twin.random(SaemSampler(model, delta=delta).uniforms_used(res.env_steps, 500))
+    twin.random(vec.uniforms_used(res.env_steps, 500))
+    if not model.is_pomdp:
+        assert vec.uniforms_used(res.env_steps, 500) == SaemSampler(model, delta=delta).uniforms_used(
+            res.env_steps, 500
+        )
     assert rng.bit_generator.state == twin.bit_generator.state
     assert res.n_trajectories == 500 and res.S.shape == (model.n_policy_inputs, model.n_actions)
 

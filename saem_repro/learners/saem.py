@@ -26,15 +26,17 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import pandas as pd
 
 from saem_repro.errors import ArgumentError, check_int, check_real
 from saem_repro.evaluation.exact import FiniteHorizonEvaluator, make_value_function
 from saem_repro.learners.base import FunctionLearner, LearningResult
+from saem_repro.learners.saem_kernels import saem_iterations
 from saem_repro.models.registry import default_delta
 from saem_repro.models.tabular import TabularModel
-from saem_repro.sampling.sampler import SaemSampler, iteration_key
+from saem_repro.sampling.sampler import PARALLEL_MIN_STEPS, SaemSampler, iteration_key
 
 #: Default step-size schedule, chosen by the sweep recorded in paper_notes.md.
 DEFAULT_SCHEDULE = "constant:0.7"
@@ -284,7 +286,7 @@ def run_saem(
     else:
         value_of = make_value_function(model)
 
-    policy = model.uniform_policy()
+    policy = np.ascontiguousarray(model.uniform_policy(), dtype=np.float64)
     q = np.full_like(policy, q0)
     rows = []
     env_steps = 0
@@ -296,19 +298,52 @@ def run_saem(
             rows.append((k, value_of(policy), env_steps, learn_time, alpha))
 
     record(0, np.nan)
-    for k in range(1, iterations + 1):
+    # Iterations run compiled (saem_kernels.saem_iterations: sampling, eq. 38, eq. 40 and
+    # the policy tables), one call per stretch between two recorded iterates, so
+    # wall_time_s at every row is measured exactly. Iterations large enough for threads
+    # call the threaded kernel from here instead (bit-identical either way).
+    parallel = sampler.expected_steps(m) >= PARALLEL_MIN_STEPS and numba.get_num_threads() > 1
+    step_counts = np.zeros(iterations, dtype=np.int64)
+    k = 1
+    while k <= iterations:
+        last = min(iterations, -(-k // eval_every) * eval_every)  # the next recorded iterate
+        alphas = np.array([steps(j) for j in range(k, last + 1)])
+        kept = np.empty((alphas.size if history is not None else 0, *policy.shape))
         t0 = time.perf_counter()
-        result = sampler.statistic(policy, m, iteration_key(seed, k))
-        alpha = steps(k)
-        q = saem_update_q(q, result.S, alpha)
-        policy = policy_from_q(q, policy)
+        if parallel:
+            # Large iterations: the threaded kernel, one Python call per iteration.
+            for j, alpha in enumerate(alphas):
+                result = sampler.statistic(policy, m, iteration_key(seed, k + j), parallel=True)
+                q = saem_update_q(q, result.S, alpha)
+                policy = policy_from_q(q, policy)
+                step_counts[k - 1 + j] = result.env_steps
+                if history is not None:
+                    kept[j] = policy
+        else:
+            saem_iterations(
+                sampler.model_tables,
+                sampler.variant_params,
+                sampler.obs_kind,
+                sampler._obs,
+                sampler.action_shift,
+                np.uint64(seed),
+                k,
+                alphas,
+                m,
+                q,
+                policy,
+                kept,
+                step_counts[k - 1 : last],
+            )
         learn_time += time.perf_counter() - t0
-        env_steps += result.env_steps
-        record(k, alpha)
+        env_steps += int(step_counts[k - 1 : last].sum())
         if history is not None:
-            history.append(policy.copy())
+            history.extend(p.copy() for p in kept)
+        record(last, float(alphas[-1]))
         if progress is not None:
-            progress(k)
+            for j in range(k, last + 1):
+                progress(j)
+        k = last + 1
 
     table = pd.DataFrame(rows, columns=["iteration", "value", "env_steps", "wall_time_s", "alpha"])
     table = table.astype({"iteration": "int64", "env_steps": "int64"})

@@ -6,6 +6,11 @@ statistic computed straight from its definition (eqs. 30, 31, 36-38; eqs. 33-34;
 ``0..t`` that defines the count ``c_t^{xu}`` -- O(T^2) per trajectory, with no use of the
 reverse-cumulative identity that the Numba kernels rely on. No NumPy is used here beyond
 converting the model's arrays to lists once.
+
+:func:`replay_trajectories` is the other half of the oracle: it re-draws the kernels'
+own trajectories from their random streams (xoshiro256** in Python integers, the
+documented seeding, order of draws and packed-alias rule), so that the statistic can be
+checked on the very trajectories the kernel used and the streams themselves are checked.
 """
 
 from __future__ import annotations
@@ -149,4 +154,111 @@ def reference_sample_trajectories(
         else:
             T = int(math.floor(math.log1p(-rng.random()) / math.log(p)))
         out.append(sampler.trajectory(policy_rows, T, rng))
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# The kernels' streams, replayed in plain Python
+# --------------------------------------------------------------------------------------
+_M64 = (1 << 64) - 1
+_GOLDEN = 0x9E3779B97F4A7C15
+_INDEX_SALT = 0xD1B54A32D192ED03
+
+
+def _mix(z: int) -> int:
+    """SplitMix64's finaliser on Python ints."""
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _M64
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _M64
+    return z ^ (z >> 31)
+
+
+class Xoshiro256:
+    """xoshiro256** (Blackman & Vigna) on Python ints, seeded for stream ``(key, i)`` as
+    :mod:`saem_repro.sampling.kernels` documents: ``h = mix(key ^ mix(i + salt))``, state
+    ``mix(h + k golden)`` for ``k = 1..4``."""
+
+    def __init__(self, key: int, i: int) -> None:
+        h = _mix(key ^ _mix((i + _INDEX_SALT) & _M64))
+        self.s = [_mix((h + k * _GOLDEN) & _M64) for k in (1, 2, 3, 4)]
+        self.used = 0
+
+    def word(self) -> int:
+        s0, s1, s2, s3 = self.s
+        x = (s1 * 5) & _M64
+        result = ((((x << 7) | (x >> 57)) & _M64) * 9) & _M64
+        t = (s1 << 17) & _M64
+        s2 ^= s0
+        s3 ^= s1
+        s1 ^= s2
+        s0 ^= s3
+        s2 ^= t
+        s3 = ((s3 << 45) | (s3 >> 19)) & _M64
+        self.s = [s0, s1, s2, s3]
+        self.used += 1
+        return result
+
+    def unit(self) -> float:
+        """``(w >> 11) 2^-53``, the kernels' double in [0, 1)."""
+        return (self.word() >> 11) / 9007199254740992.0
+
+
+def packed_draw(entries, row_start: int, width: int, w: int) -> int:
+    """The documented draw from a packed alias row (kernels docstring), in plain Python."""
+    hi = w >> 32
+    e = int(entries[row_start + ((hi * width) >> 32)])
+    if e >> 32 == 0xFFFFFFFF:
+        p = e & 0xFFFFFFFF
+        e = int(entries[p + 1 + ((hi * int(entries[p])) >> 32)])
+    return e & 0xFFFF if (w & 0xFFFFFFFF) < (e >> 32) else (e >> 16) & 0xFFFF
+
+
+def replay_trajectories(sampler, policy, m: int, key: int):
+    """The ``m`` trajectories of ``sampler.statistic(policy, m, key)``, re-drawn in plain
+    Python from the kernels' streams in their documented order (kernels docstring): a list
+    of ``(inputs, actions, rewards, words_used)``. Reads the sampler's packed tables; the
+    RNG, the seeding, the order of the draws and the draw rule are this function's own.
+    """
+    from saem_repro.sampling import kernels as k
+
+    me = sampler.model_tables.entries
+    ml = [int(v) for v in sampler.model_tables.layout]
+    pol = sampler.policy_tables(policy)
+    pe = pol.entries
+    pl = [int(v) for v in pol.layout]
+    r01 = sampler.model_tables.rewards.tolist()
+    S = ml[k.ML_STATES]
+    obs_kind = ml[k.ML_OBS]
+    shift = pl[k.PL_SHIFT]
+    variant = sampler.variant
+    out = []
+    for i in range(m):
+        rng = Xoshiro256(int(key), i)
+        if variant == "finite":
+            T = sampler.horizon
+        else:
+            T = math.floor(math.log1p(-rng.unit()) / math.log(sampler.delta))
+        s = packed_draw(me, ml[k.ML_START], ml[k.ML_START_W], rng.word())
+        x = s
+        if obs_kind != k.OBS_NONE:
+            x = packed_draw(me, ml[k.ML_Z0] + s * ml[k.ML_Z0_W], ml[k.ML_Z0_W], rng.word())
+        a = packed_draw(pe, pl[k.PL_PI] + x * pl[k.PL_PI_W], pl[k.PL_PI_W], rng.word())
+        inputs, actions, rewards = [], [], []
+        for t in range(T + 1):
+            row = a * S + s
+            s2 = packed_draw(me, ml[k.ML_P] + row * ml[k.ML_P_W], ml[k.ML_P_W], rng.word())
+            inputs.append(x)
+            actions.append(a)
+            rewards.append(r01[row * S + s2])
+            s = s2
+            if t < T:
+                if obs_kind == k.OBS_JOINT:
+                    xa = packed_draw(pe, pl[k.PL_J] + s * pl[k.PL_J_W], pl[k.PL_J_W], rng.word())
+                    x, a = xa >> shift, xa & ((1 << shift) - 1)
+                    continue
+                if obs_kind == k.OBS_NONE:
+                    x = s
+                else:
+                    x = packed_draw(me, ml[k.ML_O] + (a * S + s) * ml[k.ML_O_W], ml[k.ML_O_W], rng.word())
+                a = packed_draw(pe, pl[k.PL_PI] + x * pl[k.PL_PI_W], pl[k.PL_PI_W], rng.word())
+        out.append((inputs, actions, rewards, rng.used))
     return out

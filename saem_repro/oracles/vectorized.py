@@ -21,10 +21,11 @@ still running at step ``t`` are then a prefix of the arrays, and step ``t`` cost
 O(#{i: T_i >= t}) -- the total work is proportional to ``env_steps``.
 
 Sampling is exact inversion of cumulative sums (:class:`InverseCdf`) driven by a
-:class:`numpy.random.Generator`; the uniforms are consumed in the order of the kernels
-(``T``, ``x_0``, ``o_0``; per step ``u_t``, ``x_{t+1}``, ``o_{t+1}`` for ``t < T``),
-vectorised over trajectories, so a call uses exactly
-:meth:`saem_repro.sampling.sampler.SaemSampler.uniforms_used` uniforms -- but from another
+:class:`numpy.random.Generator`; the uniforms are consumed in the order ``T``, ``x_0``,
+``o_0``; per step ``u_t``, ``x_{t+1}``, ``o_{t+1}`` for ``t < T`` (the kernels' order before
+they drew ``(o_{t+1}, u_{t+1})`` jointly), vectorised over trajectories, so a call uses
+exactly :meth:`VectorizedSampler.uniforms_used` uniforms (as many as the kernels' words for
+an MDP, one more per step but one less per trajectory for a POMDP) -- from another
 generator, so results agree with the kernels in distribution only.
 """
 
@@ -124,7 +125,6 @@ class VectorizedSampler:
         self.gamma = spec.gamma
         self.delta = spec.delta
         self.horizon = spec.horizon
-        self.uniforms_used = spec.uniforms_used
         self._ratio = self.gamma / self.delta if self.variant == "infinite" else 1.0
         self._log_length = np.log(self.delta)
         S, A = model.n_states, model.n_actions
@@ -196,6 +196,14 @@ class VectorizedSampler:
         else:
             terms = (W[:, None] * C - D.reshape(m, n_xu)) / (T + 1)[:, None]
         return terms.reshape(m, self.n_inputs, A), T
+
+    def uniforms_used(self, env_steps: int, n_trajectories: int) -> int:
+        """Uniforms a call with these totals consumed (module docstring's order)."""
+        per_traj = (0 if self.variant == "finite" else 1) + 1
+        if self.model.is_pomdp:
+            # o_0 per trajectory, o_{t+1} per step except the last one.
+            return n_trajectories * (per_traj + 1) + env_steps * 3 - n_trajectories
+        return n_trajectories * per_traj + env_steps * 2
 
     def statistic(self, policy, m: int, rng) -> StatisticResult:
         """``S`` of eq. 38 from ``m`` trajectories drawn with ``rng`` (a seed or Generator)."""

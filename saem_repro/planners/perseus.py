@@ -70,7 +70,7 @@ from numba import njit, prange
 
 from saem_repro.errors import ArgumentError, check_int, check_real
 from saem_repro.models.tabular import TabularModel
-from saem_repro.sampling.kernels import next_uniform, trajectory_seed
+from saem_repro.sampling.legacy import next_uniform, trajectory_seed
 
 __all__ = [
     "SparseModel",
@@ -1416,7 +1416,7 @@ def simulate_greedy(
     ``sum_{t<H} gamma^t R[u_t, x_t, x_{t+1}]``.
 
     Episode ``i`` draws from the project's xoshiro256** stream ``i`` under a key derived
-    from ``seed`` (:func:`saem_repro.sampling.kernels.trajectory_seed`): one uniform for
+    from ``seed`` (:func:`saem_repro.sampling.legacy.trajectory_seed`): one uniform for
     ``x_0``, one for ``o_0`` (convention ``"o0"`` only), then per step one for ``x_{t+1}``
     and one for ``o_{t+1}``. The half-width is ``1.96 s / sqrt(n)``; the truncation bound
     ``gamma^H max|R| / (1 - gamma)`` is returned separately.

@@ -16,17 +16,19 @@ so eq. 38 becomes three tables with the same weights (eq. 30):
 Each event at step ``s`` receives ``G_s = sum_{t >= s} w_t`` (one backward pass), exactly as
 in :mod:`saem_repro.sampling.kernels`; the terminal variant weights every event by ``r_T``.
 
-Randomness and blocks are those of :mod:`saem_repro.sampling.kernels` (same seeds, same
-:data:`~saem_repro.sampling.kernels.N_BLOCKS` blocks, same block-order reduction), so the
-result is bit-identical for any thread count. Uniforms of one trajectory, in order: ``T``
-(not for the finite variant), ``x_0``, ``o_0`` (POMDP), ``n_0`` (only if ``N > 1``), then
-per step ``u_t``, ``x_{t+1}`` and, when ``t < T``, ``o_{t+1}`` (POMDP) and ``n_{t+1}`` (only
-if ``N > 1``). With ``N = 1`` no node uniform is drawn and the action table is the
-memoryless policy, so trajectories, accumulation order and hence ``S_pi`` are
-bit-identical to :func:`saem_repro.sampling.kernels.statistic_kernel`.
+This is the kernels' policy plug-in for :data:`~saem_repro.sampling.kernels.POLICY_FSC`:
+the same bundles (the controller's rows in a :class:`~saem_repro.sampling.kernels.PolicyTables`
+built by :func:`fsc_policy_tables`), streams, blocks, lanes and block-order reduction,
+with the step's "next (input, action)" part replaced by the controller's. Words of one
+trajectory, in order: ``T`` (not finite), ``x_0``, ``o_0`` (POMDP), ``n_0`` (only if
+``N > 1``), ``u_0``; per step ``x_{t+1}`` and, when ``t < T``: ``o_{t+1}`` (POMDP), ``n_{t+1}``
+(only if ``N > 1``), ``u_{t+1}`` -- except that with ``N = 1`` on a POMDP whose
+observations do not depend on the action, ``(o_{t+1}, u_{t+1})`` is one joint word as in
+the memoryless kernel. With ``N = 1`` the tables, words, accumulation order and hence
+``S_pi`` are therefore bit-identical to :func:`saem_repro.sampling.kernels.statistic_serial`.
 
-The flat accumulator holds ``S_pi`` (``N*O*A``), then ``S_eta`` (``N*O*N``), then
-``S_iota`` (``O*N``).
+The flat result holds ``S_pi`` (``N*O*A``), then ``S_eta`` (``N*O*N``), then ``S_iota``
+(``O*N``).
 """
 
 from __future__ import annotations
@@ -35,407 +37,407 @@ import numpy as np
 from numba import njit, prange
 
 from saem_repro.sampling.kernels import (
-    N_BLOCKS,
+    LANES,
+    ML_ACTIONS,
+    ML_O,
+    ML_O_W,
+    ML_OBS,
+    ML_P,
+    ML_P_W,
+    ML_START,
+    ML_START_W,
+    ML_STATES,
+    ML_Z0,
+    ML_Z0_W,
+    OBS_JOINT,
+    OBS_NONE,
+    PL_ETA,
+    PL_ETA_W,
+    PL_INPUTS,
+    PL_IOTA,
+    PL_IOTA_W,
+    PL_J,
+    PL_J_W,
+    PL_NODES,
+    PL_OBS,
+    PL_PI,
+    PL_PI_W,
+    PL_SHIFT,
+    PL_SIZE,
+    POLICY_FSC,
     VARIANT_TERMINAL,
-    alias_draw,
-    next_uniform,
-    reduce_blocks,
-    trajectory_length,
-    trajectory_seed,
+    PolicyTables,
+    _block_lengths,
+    _draw,
+    _joint_csr,
+    _n_blocks,
+    _next,
+    dense_rows_csr,
+    narrow_width,
+    pack_table,
 )
 
+_U1 = np.uint64(1)
+
 
 @njit(cache=True)
-def fill_fsc_trajectory(
-    T,
-    ratio,
-    n_states,
-    n_obs,
-    n_actions,
-    n_nodes,
-    is_pomdp,
-    layout,
-    tab_thr,
-    tab_out,
-    tab_alt,
-    pol_thr,
-    pol_out,
-    pol_alt,
-    pol_width,
-    node_layout,
-    nod_thr,
-    nod_out,
-    nod_alt,
-    r01,
-    pi_out,
-    eta_out,
-    w_out,
-    offset,
-    s0,
-    s1,
-    s2,
-    s3,
-):
-    """Sample steps ``0..T`` of the POMDP with the controller; returns ``(n_0 event, state)``.
-
-    Writes ``pi_out[offset + t] = (n_t*O + o_t)*A + u_t``, ``eta_out[offset + t] =
-    (n_{t-1}*O + o_t)*N + n_t`` for ``t >= 1`` (entry ``t = 0`` is unused) and
-    ``w_out[offset + t] = ratio^t r_t``. ``layout`` is the model layout of
-    :func:`saem_repro.sampling.kernels.fill_trajectory`; ``pol_*`` the alias rows of
-    ``pi`` (row ``n*O + o``, width ``pol_width``); ``node_layout = (eta offset, eta width,
-    iota offset, iota width)`` into ``nod_*`` (rows ``n*O + o'`` of ``eta``, then rows ``o``
-    of ``iota``). The returned event is ``o_0*N + n_0``.
-    """
-    start_off = layout[0]
-    start_w = layout[1]
-    p_off = layout[2]
-    p_w = layout[3]
-    o_off = layout[4]
-    o_w = layout[5]
-    z_off = layout[6]
-    z_w = layout[7]
-    eta_off = node_layout[0]
-    eta_w = node_layout[1]
-    iota_off = node_layout[2]
-    iota_w = node_layout[3]
-    u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
-    s = alias_draw(tab_thr, tab_out, tab_alt, start_off, start_w, u)
-    if is_pomdp:
-        u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
-        x = alias_draw(tab_thr, tab_out, tab_alt, z_off + s * z_w, z_w, u)
+def fsc_policy_tables(action, node, initial, obs_kind, obs, shift):
+    """The :class:`PolicyTables` of a controller: ``action`` ``(N, O, A)`` rows ``n*O + o``
+    first (then, for ``N = 1`` on an :data:`OBS_JOINT` model, the memoryless kernel's joint
+    rows), then ``node`` ``(N, O, N)`` rows ``n*O + o'`` and ``initial`` ``(O, N)`` rows ``o``
+    (``N > 1`` only). Laws validated by the caller."""
+    n_nodes, n_obs, n_actions = action.shape
+    ip, pp, po = dense_rows_csr(action.reshape(n_nodes * n_obs, n_actions))
+    w_pi, n_pi = narrow_width(ip)
+    joint = n_nodes == 1 and obs_kind == OBS_JOINT
+    total = n_pi
+    if joint:
+        jp, jpp, jpo = _joint_csr(obs, action[0], shift)
+        w_j, n_j = narrow_width(jp)
+        total += n_j
     else:
-        x = s
-    node = np.int64(0)
+        jp, jpp, jpo = ip, pp, po
+        w_j, n_j = 1, 0
     if n_nodes > 1:
-        u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
-        node = alias_draw(nod_thr, nod_out, nod_alt, iota_off + x * iota_w, iota_w, u)
-    first = x * n_nodes + node
-    bpow = 1.0
-    for t in range(T + 1):
-        u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
-        row_pi = node * n_obs + x
-        a = alias_draw(pol_thr, pol_out, pol_alt, row_pi * pol_width, pol_width, u)
-        u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
-        row = a * n_states + s
-        s_next = alias_draw(tab_thr, tab_out, tab_alt, p_off + row * p_w, p_w, u)
-        pi_out[np.uint64(offset + t)] = row_pi * n_actions + a
-        w_out[np.uint64(offset + t)] = bpow * r01[np.uint64(row * n_states + s_next)]
-        bpow *= ratio
-        s = s_next
-        if t < T:
-            if is_pomdp:
-                u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
-                x = alias_draw(tab_thr, tab_out, tab_alt, o_off + (a * n_states + s) * o_w, o_w, u)
+        ep, epp, epo = dense_rows_csr(node.reshape(n_nodes * n_obs, n_nodes))
+        w_e, n_e = narrow_width(ep)
+        qp, qpp, qpo = dense_rows_csr(initial)
+        w_q, n_q = narrow_width(qp)
+        total += n_e + n_q
+    else:
+        ep, epp, epo, qp, qpp, qpo = ip, pp, po, ip, pp, po
+        w_e, n_e, w_q, n_q = 1, 0, 1, 0
+    entries = np.empty(total, dtype=np.uint64)
+    end = pack_table(ip, pp, po, w_pi, entries, 0)
+    j_off = end
+    if joint:
+        end = pack_table(jp, jpp, jpo, w_j, entries, end)
+    e_off = end
+    if n_nodes > 1:
+        end = pack_table(ep, epp, epo, w_e, entries, end)
+    q_off = end
+    if n_nodes > 1:
+        end = pack_table(qp, qpp, qpo, w_q, entries, end)
+    layout = np.zeros(PL_SIZE, dtype=np.uint64)
+    layout[0] = POLICY_FSC
+    layout[PL_INPUTS] = n_nodes * n_obs
+    layout[PL_SHIFT] = shift
+    layout[PL_PI] = 0
+    layout[PL_PI_W] = w_pi
+    layout[PL_J] = j_off
+    layout[PL_J_W] = w_j
+    layout[PL_ETA] = e_off
+    layout[PL_ETA_W] = w_e
+    layout[PL_IOTA] = q_off
+    layout[PL_IOTA_W] = w_q
+    layout[PL_NODES] = n_nodes
+    layout[PL_OBS] = n_obs
+    return PolicyTables(entries, layout)
+
+
+@njit(cache=True, _nrt=False)
+def _fsc_geometry(model, pol):
+    ml = model.layout
+    pl = pol.layout
+    return (
+        ml[ML_STATES],  # 0
+        ml[ML_OBS],
+        ml[ML_START],
+        ml[ML_START_W],
+        ml[ML_P],
+        ml[ML_P_W],  # 5
+        ml[ML_O],
+        ml[ML_O_W],
+        ml[ML_Z0],
+        ml[ML_Z0_W],
+        pl[PL_SHIFT],  # 10
+        pl[PL_PI],
+        pl[PL_PI_W],
+        pl[PL_J],
+        pl[PL_J_W],
+        pl[PL_ETA],  # 15
+        pl[PL_ETA_W],
+        pl[PL_IOTA],
+        pl[PL_IOTA_W],
+        pl[PL_NODES],
+        pl[PL_OBS],  # 20
+    )
+
+
+@njit(cache=True, _nrt=False, inline="always")
+def _fsc_step(me, rw, pe, geo, ratio, lane, pi_buf, eta_buf, w_buf):
+    """One env step of a lane ``(j, t, T, s, x, a, n, first, bpow, base, rng)``; step
+    ``t`` records ``((n_t O + o_t) << shift) | u_t``, ``b(t) r_t`` and, for ``t + 1``, the
+    node event ``(n_t O + o_{t+1}) N + n_{t+1}``."""
+    j, t, T, s, x, a, n, first, bpow, base, r0, r1, r2, r3 = lane
+    if t > T:
+        return lane
+    n_states = geo[0]
+    w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+    row = a * n_states + s
+    s2 = _draw(me, geo[4] + row * geo[5], geo[5], w)
+    pos = base + np.uint64(t)
+    n_obs = geo[20]
+    pi_buf[pos] = np.int32(((n * n_obs + x) << geo[10]) | a)
+    w_buf[pos] = bpow * rw[row * n_states + s2]
+    if t < T:
+        obs_kind = geo[1]
+        n_nodes = geo[19]
+        w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+        if n_nodes == 1 and obs_kind == OBS_JOINT:
+            xa = _draw(pe, geo[13] + s2 * geo[14], geo[14], w)
+            x = xa >> geo[10]
+            a = xa & ((_U1 << geo[10]) - _U1)
+            eta_buf[pos + _U1] = np.int32(x)
+        else:
+            if obs_kind == OBS_NONE:
+                x = s2
             else:
-                x = s
-            prev = node
+                orow = s2 if obs_kind == OBS_JOINT else a * n_states + s2
+                x = _draw(me, geo[6] + orow * geo[7], geo[7], w)
+                w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+            prev = n
             if n_nodes > 1:
-                u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
-                node = alias_draw(nod_thr, nod_out, nod_alt, eta_off + (prev * n_obs + x) * eta_w, eta_w, u)
-            eta_out[np.uint64(offset + t + 1)] = (prev * n_obs + x) * n_nodes + node
-    return first, s0, s1, s2, s3
+                n = _draw(pe, geo[15] + (prev * n_obs + x) * geo[16], geo[16], w)
+                w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+            eta_buf[pos + _U1] = np.int32((prev * n_obs + x) * n_nodes + n)
+            a = _draw(pe, geo[11] + (n * n_obs + x) * geo[12], geo[12], w)
+    return (j, t + 1, T, s2, x, a, n, first, bpow * ratio, base, r0, r1, r2, r3)
+
+
+@njit(cache=True, _nrt=False)
+def _fsc_start(me, pe, geo, j, base, T, r0, r1, r2, r3):
+    """A lane at step 0: ``x_0``, ``o_0`` (POMDP), ``n_0`` (``N > 1``), ``u_0``."""
+    w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+    s = _draw(me, geo[2], geo[3], w)
+    x = s
+    if geo[1] != OBS_NONE:
+        w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+        x = _draw(me, geo[8] + s * geo[9], geo[9], w)
+    n = np.uint64(0)
+    if geo[19] > 1:
+        w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+        n = _draw(pe, geo[17] + x * geo[18], geo[18], w)
+    w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+    a = _draw(pe, geo[11] + (n * geo[20] + x) * geo[12], geo[12], w)
+    first = x * geo[19] + n
+    return (j, np.int64(0), T, s, x, a, n, first, 1.0, base, r0, r1, r2, r3)
+
+
+@njit(cache=True, _nrt=False)
+def _fsc_idle():
+    z = np.uint64(0)
+    return (np.int64(-1), np.int64(1), np.int64(0), z, z, z, z, z, 1.0, z, z, z, z, z)
+
+
+@njit(cache=True, _nrt=False)
+def _fsc_finish(code, lane, pi_buf, eta_buf, w_buf, acc, eta_base, iota_base):
+    """Add a finished trajectory's three kinds of events into ``acc`` (the ``S_pi``
+    operations are the memoryless kernel's, in the same order)."""
+    T = lane[2]
+    first = lane[7]
+    base = lane[9]
+    if code == VARIANT_TERMINAL:
+        r_last = w_buf[base + np.uint64(T)]
+        for t in range(T + 1):
+            p = base + np.uint64(t)
+            acc[np.uint64(pi_buf[p])] += r_last
+            if t > 0:
+                acc[eta_base + np.uint64(eta_buf[p])] += r_last
+        acc[iota_base + first] += r_last
+    else:
+        inv_len = 1.0 / (T + 1)
+        g = 0.0
+        for t in range(T, -1, -1):
+            p = base + np.uint64(t)
+            g += w_buf[p]
+            acc[np.uint64(pi_buf[p])] += g * inv_len
+            if t > 0:
+                acc[eta_base + np.uint64(eta_buf[p])] += g * inv_len
+        acc[iota_base + first] += g * inv_len
+
+
+@njit(cache=True, _nrt=False, inline="always")
+def _fsc_service(
+    me, pe, geo, code, lane, lane_id, nxt, lens, states, lo, cap, offsets, accumulate, bufs, acc, first_out
+):
+    """A finished or idle lane: add its trajectory, start the block's next one."""
+    if lane[1] <= lane[2]:
+        return lane, nxt
+    pi_buf, eta_buf, w_buf = bufs
+    if accumulate and lane[0] >= 0:
+        eta_base = np.uint64(geo[19] * geo[20]) << geo[10]
+        iota_base = eta_base + geo[19] * geo[20] * geo[19]
+        _fsc_finish(code, lane, pi_buf, eta_buf, w_buf, acc, eta_base, iota_base)
+    if nxt >= lens.size:
+        return _fsc_idle(), nxt
+    j = nxt
+    base = np.uint64(lane_id * cap) if accumulate else np.uint64(offsets[lo + j])
+    lane = _fsc_start(me, pe, geo, j, base, lens[j], states[j, 0], states[j, 1], states[j, 2], states[j, 3])
+    if not accumulate:
+        first_out[lo + j] = np.int64(lane[7])
+    return lane, nxt + 1
+
+
+@njit(cache=True, _nrt=False)
+def _fsc_lanes(
+    me, rw, pe, geo, code, ratio, lens, states, lo, cap, offsets, accumulate, bufs, acc, first_out
+):
+    """The lock-step loop (as :func:`saem_repro.sampling.kernels._lanes`)."""
+    pi_buf, eta_buf, w_buf = bufs
+    nxt = 0
+    l0 = _fsc_idle()
+    l1 = _fsc_idle()
+    l2 = _fsc_idle()
+    l3 = _fsc_idle()
+    while True:
+        l0, nxt = _fsc_service(
+            me, pe, geo, code, l0, 0, nxt, lens, states, lo, cap, offsets, accumulate, bufs, acc, first_out
+        )
+        l1, nxt = _fsc_service(
+            me, pe, geo, code, l1, 1, nxt, lens, states, lo, cap, offsets, accumulate, bufs, acc, first_out
+        )
+        l2, nxt = _fsc_service(
+            me, pe, geo, code, l2, 2, nxt, lens, states, lo, cap, offsets, accumulate, bufs, acc, first_out
+        )
+        l3, nxt = _fsc_service(
+            me, pe, geo, code, l3, 3, nxt, lens, states, lo, cap, offsets, accumulate, bufs, acc, first_out
+        )
+        if l0[0] < 0 and l1[0] < 0 and l2[0] < 0 and l3[0] < 0:
+            break
+        while True:
+            l0 = _fsc_step(me, rw, pe, geo, ratio, l0, pi_buf, eta_buf, w_buf)
+            l1 = _fsc_step(me, rw, pe, geo, ratio, l1, pi_buf, eta_buf, w_buf)
+            l2 = _fsc_step(me, rw, pe, geo, ratio, l2, pi_buf, eta_buf, w_buf)
+            l3 = _fsc_step(me, rw, pe, geo, ratio, l3, pi_buf, eta_buf, w_buf)
+            if l0[1] > l0[2] or l1[1] > l1[2] or l2[1] > l2[2] or l3[1] > l3[2]:
+                break
 
 
 @njit(cache=True)
-def fsc_statistic_block(
-    b,
-    n_blocks,
-    key,
-    m,
-    variant,
-    log_length_param,
-    ratio,
-    horizon,
-    n_states,
-    n_obs,
-    n_actions,
-    n_nodes,
-    is_pomdp,
-    layout,
-    tab_thr,
-    tab_out,
-    tab_alt,
-    pol_thr,
-    pol_out,
-    pol_alt,
-    pol_width,
-    node_layout,
-    nod_thr,
-    nod_out,
-    nod_alt,
-    r01,
-    block_acc,
-):
-    """Trajectories of block ``b`` (index order) into ``block_acc``; returns their steps."""
-    lo = (b * m) // n_blocks
-    hi = ((b + 1) * m) // n_blocks
-    eta_base = n_nodes * n_obs * n_actions
-    iota_base = eta_base + n_nodes * n_obs * n_nodes
-    cap = 256
-    pi_idx = np.empty(cap, dtype=np.int32)
-    eta_idx = np.empty(cap, dtype=np.int32)
-    w = np.empty(cap, dtype=np.float64)
+def _fsc_run_block(model, pol, var, key, lo, hi, offsets, accumulate, out_bufs, acc, first_out):
+    """Trajectories ``lo..hi-1`` of the controller; returns their number of steps."""
+    lens, states = _block_lengths(key, lo, hi, var)
     n_steps = 0
-    for i in range(lo, hi):
-        s0, s1, s2, s3 = trajectory_seed(key, i)
-        T, s0, s1, s2, s3 = trajectory_length(variant, log_length_param, horizon, s0, s1, s2, s3)
-        if T + 1 > cap:
-            cap = max(2 * cap, T + 1)
-            pi_idx = np.empty(cap, dtype=np.int32)
-            eta_idx = np.empty(cap, dtype=np.int32)
-            w = np.empty(cap, dtype=np.float64)
-        first, s0, s1, s2, s3 = fill_fsc_trajectory(
-            T,
-            ratio,
-            n_states,
-            n_obs,
-            n_actions,
-            n_nodes,
-            is_pomdp,
-            layout,
-            tab_thr,
-            tab_out,
-            tab_alt,
-            pol_thr,
-            pol_out,
-            pol_alt,
-            pol_width,
-            node_layout,
-            nod_thr,
-            nod_out,
-            nod_alt,
-            r01,
-            pi_idx,
-            eta_idx,
-            w,
-            0,
-            s0,
-            s1,
-            s2,
-            s3,
+    cap = 1
+    for j in range(lens.size):
+        n_steps += lens[j] + 1
+        cap = max(cap, lens[j] + 1)
+    if accumulate:
+        bufs = (
+            np.empty(LANES * cap, dtype=np.int32),
+            np.empty(LANES * cap, dtype=np.int32),
+            np.empty(LANES * cap),
         )
-        n_steps += T + 1
-        if variant == VARIANT_TERMINAL:
-            r_last = w[T]
-            for t in range(T + 1):
-                block_acc[np.uint64(pi_idx[t])] += r_last
-                if t > 0:
-                    block_acc[np.uint64(eta_base + eta_idx[t])] += r_last
-            block_acc[np.uint64(iota_base + first)] += r_last
-        else:
-            # The same operations, in the same order, as the memoryless kernel for S_pi.
-            inv_len = 1.0 / (T + 1)
-            g = 0.0
-            for t in range(T, -1, -1):
-                g += w[np.uint64(t)]
-                block_acc[np.uint64(pi_idx[np.uint64(t)])] += g * inv_len
-                if t > 0:
-                    block_acc[np.uint64(eta_base + eta_idx[np.uint64(t)])] += g * inv_len
-            block_acc[np.uint64(iota_base + first)] += g * inv_len
+    else:
+        bufs = out_bufs
+    _fsc_lanes(
+        model.entries,
+        model.rewards,
+        pol.entries,
+        _fsc_geometry(model, pol),
+        var.code,
+        var.ratio,
+        lens,
+        states,
+        lo,
+        cap,
+        offsets,
+        accumulate,
+        bufs,
+        acc,
+        first_out,
+    )
     return n_steps
 
 
-@njit(parallel=True, cache=True)
-def fsc_statistic_kernel(
-    key,
-    m,
-    variant,
-    log_length_param,
-    ratio,
-    horizon,
-    n_states,
-    n_obs,
-    n_actions,
-    n_nodes,
-    is_pomdp,
-    layout,
-    tab_thr,
-    tab_out,
-    tab_alt,
-    pol_thr,
-    pol_out,
-    pol_alt,
-    pol_width,
-    node_layout,
-    nod_thr,
-    nod_out,
-    nod_alt,
-    r01,
-):
-    """``(S_flat, env_steps)``: the three FSC statistics (module docstring), divided by ``m``.
-
-    Blocks run in parallel and are reduced in block order (bit-identical for any thread
-    count); :func:`fsc_statistic_kernel_serial` runs the same blocks on the calling thread.
-    """
-    n_blocks = min(N_BLOCKS, m)
-    size = n_nodes * n_obs * (n_actions + n_nodes) + n_obs * n_nodes
-    acc = np.zeros((n_blocks, size))
-    steps = np.zeros(n_blocks, dtype=np.int64)
-    for b in prange(n_blocks):
-        steps[b] = fsc_statistic_block(
-            b,
-            n_blocks,
-            key,
-            m,
-            variant,
-            log_length_param,
-            ratio,
-            horizon,
-            n_states,
-            n_obs,
-            n_actions,
-            n_nodes,
-            is_pomdp,
-            layout,
-            tab_thr,
-            tab_out,
-            tab_alt,
-            pol_thr,
-            pol_out,
-            pol_alt,
-            pol_width,
-            node_layout,
-            nod_thr,
-            nod_out,
-            nod_alt,
-            r01,
-            acc[b],
-        )
-    return reduce_blocks(acc, steps, m)
+@njit(cache=True)
+def _fsc_acc_size(pol):
+    pl = pol.layout
+    n, o = pl[PL_NODES], pl[PL_OBS]
+    return np.int64(((n * o) << pl[PL_SHIFT]) + n * o * n + o * n)
 
 
 @njit(cache=True)
-def fsc_statistic_kernel_serial(
-    key,
-    m,
-    variant,
-    log_length_param,
-    ratio,
-    horizon,
-    n_states,
-    n_obs,
-    n_actions,
-    n_nodes,
-    is_pomdp,
-    layout,
-    tab_thr,
-    tab_out,
-    tab_alt,
-    pol_thr,
-    pol_out,
-    pol_alt,
-    pol_width,
-    node_layout,
-    nod_thr,
-    nod_out,
-    nod_alt,
-    r01,
-):
-    """:func:`fsc_statistic_kernel` on the calling thread (same blocks, same result)."""
-    n_blocks = min(N_BLOCKS, m)
-    size = n_nodes * n_obs * (n_actions + n_nodes) + n_obs * n_nodes
-    acc = np.zeros((n_blocks, size))
+def _fsc_block(model, pol, var, key, m, b, n_blocks, acc, steps):
+    lo = (b * m) // n_blocks
+    hi = ((b + 1) * m) // n_blocks
+    dummy = (np.empty(0, dtype=np.int32), np.empty(0, dtype=np.int32), np.empty(0))
+    steps[b] = _fsc_run_block(
+        model,
+        pol,
+        var,
+        key,
+        lo,
+        hi,
+        np.empty(0, dtype=np.int64),
+        True,
+        dummy,
+        acc[b],
+        np.empty(0, dtype=np.int64),
+    )
+
+
+@njit(cache=True)
+def _fsc_reduce(pol, n_actions, acc, steps, m):
+    """``(S_flat, env_steps)``: blocks summed in block order, over ``m``; the ``S_pi``
+    part mapped from ``(row << shift) | u`` as in the memoryless reduction."""
+    pl = pol.layout
+    n_rows = np.int64(pl[PL_INPUTS])
+    shift = pl[PL_SHIFT]
+    n_eta = np.int64(pl[PL_NODES] * pl[PL_OBS] * pl[PL_NODES])
+    n_iota = np.int64(pl[PL_OBS] * pl[PL_NODES])
+    eta_base = np.int64(np.uint64(n_rows) << shift)
+    n_pi = n_rows * n_actions
+    out = np.zeros(n_pi + n_eta + n_iota)
+    total_steps = 0
+    for b in range(acc.shape[0]):
+        total_steps += steps[b]
+        for x in range(n_rows):
+            for a in range(n_actions):
+                out[x * n_actions + a] += acc[b, (x << shift) | a]
+        for k in range(n_eta + n_iota):
+            out[n_pi + k] += acc[b, eta_base + k]
+    inv_m = 1.0 / m
+    for k in range(out.size):
+        out[k] *= inv_m
+    return out, total_steps
+
+
+@njit(cache=True)
+def fsc_statistic_serial(model, pol, var, key, m):
+    """``(S_flat, env_steps)`` of the controller on the calling thread (module docstring)."""
+    n_blocks = _n_blocks(m)
+    acc = np.zeros((n_blocks, _fsc_acc_size(pol)))
     steps = np.zeros(n_blocks, dtype=np.int64)
     for b in range(n_blocks):
-        steps[b] = fsc_statistic_block(
-            b,
-            n_blocks,
-            key,
-            m,
-            variant,
-            log_length_param,
-            ratio,
-            horizon,
-            n_states,
-            n_obs,
-            n_actions,
-            n_nodes,
-            is_pomdp,
-            layout,
-            tab_thr,
-            tab_out,
-            tab_alt,
-            pol_thr,
-            pol_out,
-            pol_alt,
-            pol_width,
-            node_layout,
-            nod_thr,
-            nod_out,
-            nod_alt,
-            r01,
-            acc[b],
-        )
-    return reduce_blocks(acc, steps, m)
+        _fsc_block(model, pol, var, key, m, b, n_blocks, acc, steps)
+    return _fsc_reduce(pol, model.layout[ML_ACTIONS], acc, steps, m)
 
 
 @njit(parallel=True, cache=True)
-def fsc_trajectories_kernel(
-    key,
-    m,
-    variant,
-    log_length_param,
-    horizon,
-    offsets,
-    n_states,
-    n_obs,
-    n_actions,
-    n_nodes,
-    is_pomdp,
-    layout,
-    tab_thr,
-    tab_out,
-    tab_alt,
-    pol_thr,
-    pol_out,
-    pol_alt,
-    pol_width,
-    node_layout,
-    nod_thr,
-    nod_out,
-    nod_alt,
-    r01,
-):
-    """Flat ``(pi_idx, eta_idx, r, first)`` of all trajectories (the streams of
-    :func:`fsc_statistic_kernel`; raw rewards), trajectory ``i`` at ``offsets[i]:offsets[i+1]``;
-    ``first[i] = o_0*N + n_0``."""
+def fsc_statistic_parallel(model, pol, var, key, m):
+    """:func:`fsc_statistic_serial` with the blocks spread over Numba's threads."""
+    n_blocks = _n_blocks(m)
+    acc = np.zeros((n_blocks, _fsc_acc_size(pol)))
+    steps = np.zeros(n_blocks, dtype=np.int64)
+    for b in prange(n_blocks):
+        _fsc_block(model, pol, var, key, m, b, n_blocks, acc, steps)
+    return _fsc_reduce(pol, model.layout[ML_ACTIONS], acc, steps, m)
+
+
+@njit(parallel=True, cache=True)
+def fsc_trajectories(model, pol, var, key, m, offsets):
+    """Flat ``(pi_idx, eta_idx, r, first)`` of all trajectories (trajectory ``i`` at
+    ``offsets[i]:offsets[i+1]``): ``pi_idx = ((n O + o) << shift) | u``, ``eta_idx`` the
+    node event of each step ``t >= 1`` (entry 0 unused), ``first[i] = o_0 N + n_0``."""
     total = offsets[m]
-    pi_idx = np.empty(total, dtype=np.int32)
-    eta_idx = np.zeros(total, dtype=np.int32)
-    r = np.empty(total, dtype=np.float64)
+    bufs = (np.empty(total, dtype=np.int32), np.zeros(total, dtype=np.int32), np.empty(total))
     first = np.empty(m, dtype=np.int64)
-    for i in prange(m):
-        s0, s1, s2, s3 = trajectory_seed(key, i)
-        T, s0, s1, s2, s3 = trajectory_length(variant, log_length_param, horizon, s0, s1, s2, s3)
-        f, s0, s1, s2, s3 = fill_fsc_trajectory(
-            T,
-            1.0,
-            n_states,
-            n_obs,
-            n_actions,
-            n_nodes,
-            is_pomdp,
-            layout,
-            tab_thr,
-            tab_out,
-            tab_alt,
-            pol_thr,
-            pol_out,
-            pol_alt,
-            pol_width,
-            node_layout,
-            nod_thr,
-            nod_out,
-            nod_alt,
-            r01,
-            pi_idx,
-            eta_idx,
-            r,
-            offsets[i],
-            s0,
-            s1,
-            s2,
-            s3,
-        )
-        first[i] = f
-    return pi_idx, eta_idx, r, first
+    n_blocks = _n_blocks(m)
+    dummy = np.empty(0)
+    for b in prange(n_blocks):
+        lo = (b * m) // n_blocks
+        hi = ((b + 1) * m) // n_blocks
+        _fsc_run_block(model, pol, var, key, lo, hi, offsets, False, bufs, dummy, first)
+    return bufs[0], bufs[1], bufs[2], first

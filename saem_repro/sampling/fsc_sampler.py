@@ -15,7 +15,7 @@ import numpy as np
 
 from saem_repro.policies.fsc import ControllerError, FiniteStateController
 from saem_repro.sampling import fsc_kernels, kernels
-from saem_repro.sampling.sampler import PARALLEL_MIN_STEPS, SaemSampler, _alias_table, _positive_int
+from saem_repro.sampling.sampler import PARALLEL_MIN_STEPS, SaemSampler, _positive_int
 
 
 @dataclass(frozen=True)
@@ -49,50 +49,36 @@ class FscSampler(SaemSampler):
             raise ControllerError(
                 f"controller: expected {self.n_inputs} inputs and {self.n_actions} actions, got {O} and {A}"
             )
-        pol = _alias_table("action", fsc.action.reshape(N * O, A))
-        eta = _alias_table("node", fsc.node.reshape(N * O, N))
-        iota = _alias_table("initial", fsc.initial)
-        node_layout = np.array([0, eta.width, eta.threshold.size, iota.width], dtype=np.int64)
-        nod = tuple(
-            np.concatenate([getattr(eta, f), getattr(iota, f)])
-            for f in ("threshold", "outcome", "alternative")
+        for name, law in (("action", fsc.action), ("node", fsc.node), ("initial", fsc.initial)):
+            counts = (np.asarray(law) > 0.0).reshape(-1, law.shape[-1]).sum(axis=1)
+            if np.any(counts == 0):
+                raise ControllerError(
+                    f"{name} row {int(np.flatnonzero(counts == 0)[0])} has no positive entry"
+                )
+        # Fresh writable copies (the controller's laws are read-only): one Numba
+        # specialisation only (see SaemSampler._obs).
+        tables = fsc_kernels.fsc_policy_tables(
+            np.array(fsc.action, dtype=np.float64, order="C"),
+            np.array(fsc.node, dtype=np.float64, order="C"),
+            np.array(fsc.initial, dtype=np.float64, order="C"),
+            self.obs_kind,
+            self._obs,
+            self.action_shift,
         )
-        return N, (pol.threshold, pol.outcome, pol.alternative, pol.width), node_layout, nod
-
-    def _common(self, fsc, m, key):
-        N, pol, node_layout, nod = self._controller_tables(fsc)
-        m = _positive_int("m", m)
-        k = self._key(key)
-        return (
-            N,
-            m,
-            k,
-            (
-                self.model.n_states,
-                self.n_inputs,
-                self.n_actions,
-                N,
-                self.model.is_pomdp,
-                self._layout,
-                *self._tables,
-                *pol,
-                node_layout,
-                *nod,
-                self._r01,
-            ),
-        )
+        return N, tables
 
     def fsc_statistic(self, fsc, m: int, key: int, *, parallel: bool | None = None) -> FscStatistic:
         """Sample ``m`` trajectories with the controller; the three tables of eq. 38.
 
         A pure function of ``(fsc, m, key)``, bit-identical for serial and threaded runs.
         """
-        N, m, k, tables = self._common(fsc, m, key)
-        expected_steps = m * (self.horizon + 1 if self.variant == "finite" else 1.0 / (1.0 - self.delta))
+        N, pol = self._controller_tables(fsc)
+        m = _positive_int("m", m)
+        k = self._key(key)
         if parallel is None:
-            parallel = expected_steps >= PARALLEL_MIN_STEPS and numba.get_num_threads() > 1
-        kernel = fsc_kernels.fsc_statistic_kernel if parallel else fsc_kernels.fsc_statistic_kernel_serial
-        S, steps = kernel(k, m, self._code, self._log_length, self._ratio, self._horizon, *tables)
+            parallel = self.expected_steps(m) >= PARALLEL_MIN_STEPS and numba.get_num_threads() > 1
+        kernel = fsc_kernels.fsc_statistic_parallel if parallel else fsc_kernels.fsc_statistic_serial
+        S, steps = kernel(self.model_tables, pol, self.variant_params, k, m)
         O, A = self.n_inputs, self.n_actions
         a, b = N * O * A, N * O * A + N * O * N
         return FscStatistic(
@@ -101,16 +87,18 @@ class FscSampler(SaemSampler):
 
     def sample_fsc_trajectories(self, fsc, m: int, key: int) -> list[FscTrajectory]:
         """The ``m`` trajectories that :meth:`fsc_statistic` uses for the same arguments."""
-        N, m, k, tables = self._common(fsc, m, key)
-        lengths = kernels.lengths_kernel(k, m, self._code, self._log_length, self._horizon)
+        N, pol = self._controller_tables(fsc)
+        m = _positive_int("m", m)
+        k = self._key(key)
+        lengths = kernels.lengths(k, m, self.variant_params)
         offsets = np.zeros(m + 1, dtype=np.int64)
         np.cumsum(lengths + 1, out=offsets[1:])
-        pi_idx, _eta_idx, r, _first = fsc_kernels.fsc_trajectories_kernel(
-            k, m, self._code, self._log_length, self._horizon, offsets, *tables
+        pi_idx, _eta_idx, r, _first = fsc_kernels.fsc_trajectories(
+            self.model_tables, pol, self._raw_params, k, m, offsets
         )
         pi_idx = pi_idx.astype(np.int64)
-        rest, actions = np.divmod(pi_idx, self.n_actions)
-        nodes, inputs = np.divmod(rest, self.n_inputs)
+        actions = pi_idx & ((1 << self.action_shift) - 1)
+        nodes, inputs = np.divmod(pi_idx >> self.action_shift, self.n_inputs)
         return [
             FscTrajectory(nodes[a:b], inputs[a:b], actions[a:b], r[a:b])
             for a, b in zip(offsets[:-1], offsets[1:])

@@ -75,46 +75,38 @@ def iteration_key(seed: int, iteration: int) -> int:
     return int(ss.generate_state(1, dtype=np.uint64)[0])
 
 
-class AliasTable(NamedTuple):
-    """Fixed-width alias rows (:func:`saem_repro.sampling.kernels.alias_draw`), flattened row-major:
-    entry ``row * width + j`` keeps ``outcome`` with probability ``threshold`` (given
-    column ``j``), else ``alternative``."""
+class PackedTable(NamedTuple):
+    """One packed alias table (:mod:`saem_repro.sampling.kernels`, "Packed alias tables"):
+    ``entries`` (uint64 words, narrow rows of ``width`` columns then the overflow area)."""
 
-    threshold: np.ndarray
-    outcome: np.ndarray
-    alternative: np.ndarray
+    entries: np.ndarray
     width: int
 
 
-def _alias_table(name: str, rows) -> AliasTable:
-    """Alias rows of the positive entries of each row of ``rows`` (shape ``(n, C)``).
-
-    Each row's positive entries are packed to the left and the row is padded to the
-    widest support with zero-probability columns that point at the row's first positive
-    outcome, so a padded column can only ever yield a possible outcome (it is never kept:
-    its threshold is 0, up to the rounding of :func:`saem_repro.sampling.kernels.build_alias`).
-    Zero-probability outcomes are never drawn. Rows are normalised by their own totals.
-    Memory is ``n * width`` entries (Hallway's widest transition row, the reset to the
-    start distribution, has 56).
-    """
-    rows = np.asarray(rows, dtype=np.float64)
-    mask = rows > 0.0
-    counts = mask.sum(axis=1)
+def _csr_checked(name: str, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """CSR of the positive entries of ``rows`` (shape ``(n, C)``), every row non-empty and
+    every outcome fitting a packed column."""
+    rows = np.ascontiguousarray(rows, dtype=np.float64)
+    counts = (rows > 0.0).sum(axis=1)
     if np.any(counts == 0):
         raise ValueError(f"{name} row {int(np.flatnonzero(counts == 0)[0])} has no positive entry")
-    width = int(counts.max())
-    n = rows.shape[0]
-    # Stable sort by "is zero" packs each row's positive columns, in column order, to the left.
-    order = np.argsort(~mask, axis=1, kind="stable")[:, :width]
-    probs = np.take_along_axis(rows, order, axis=1)
-    outcome = order.astype(np.int32)
-    pad = np.arange(width)[None, :] >= counts[:, None]
-    probs[pad] = 0.0
-    outcome[pad] = np.broadcast_to(outcome[:, :1], outcome.shape)[pad]
-    indptr = np.arange(0, n * width + 1, width, dtype=np.int64)
-    threshold, alias = kernels.build_alias(indptr, np.ascontiguousarray(probs.ravel()))
-    flat = np.ascontiguousarray(outcome.ravel())
-    return AliasTable(threshold, flat, np.ascontiguousarray(flat[alias]), width)
+    if rows.shape[1] > kernels.MAX_OUTCOMES:
+        raise ValueError(
+            f"{name}: {rows.shape[1]} outcomes, more than a packed alias column holds "
+            f"({kernels.MAX_OUTCOMES})"
+        )
+    return kernels.dense_rows_csr(rows)
+
+
+def _alias_table(name: str, rows) -> PackedTable:
+    """The packed alias table of the positive entries of each row of ``rows`` (shape
+    ``(n, C)``), rows normalised by their own totals; zero-probability outcomes are never
+    drawn. Memory: ``n W`` words plus ``c + 1`` per overflow row of length ``c > W``."""
+    indptr, probs, outcomes = _csr_checked(name, rows)
+    width, size = kernels.narrow_width(indptr)
+    entries = np.empty(size, dtype=np.uint64)
+    kernels.pack_table(indptr, probs, outcomes, width, entries, 0)
+    return PackedTable(entries, int(width))
 
 
 def _positive_int(name: str, value) -> int:
@@ -187,33 +179,99 @@ class SaemSampler:
         S, A = model.n_states, model.n_actions
         self.n_inputs = model.n_policy_inputs
         self.n_actions = A
-        tables = [_alias_table("start", model.start[None, :]), _alias_table("P", model.P.reshape(A * S, S))]
-        if model.is_pomdp:
-            tables += [
-                _alias_table("O", model.O.reshape(A * S, model.n_observations)),
-                _alias_table("initial_observation", model.initial_observation),
-            ]
-        offsets = np.cumsum([0] + [t.threshold.size for t in tables])[:-1]
-        layout = [v for t, off in zip(tables, offsets) for v in (off, t.width)]
+        self.variant_params = kernels.VariantParams(self._code, self._log_length, self._ratio, self._horizon)
+        # sample_trajectories returns raw rewards: the same streams with b(t) == 1.
+        self._raw_params = self.variant_params._replace(ratio=1.0)
         if not model.is_pomdp:
-            layout += [0, 1, 0, 1]  # an MDP draws no observations
-        #: (start offset, width, P offset, width, O offset, width, Z0 offset, width)
-        self._layout = np.array(layout, dtype=np.int64)
-        self._tables = tuple(
-            np.concatenate([getattr(t, f) for t in tables]) for f in ("threshold", "outcome", "alternative")
+            self.obs_kind = kernels.OBS_NONE
+        elif np.array_equal(model.O, np.broadcast_to(model.O[:1], model.O.shape)):
+            self.obs_kind = kernels.OBS_JOINT
+        else:
+            self.obs_kind = kernels.OBS_ACTION
+        #: Bits of the action in a recorded pair ``(x << shift) | u``.
+        self.action_shift = max(1, (A - 1).bit_length())
+        if (
+            self.obs_kind == kernels.OBS_JOINT
+            and model.n_observations << self.action_shift > kernels.MAX_OUTCOMES
+        ):
+            # The joint (observation, action) outcome would not fit a packed column.
+            self.obs_kind = kernels.OBS_ACTION
+        tables = {"start": model.start[None, :], "P": model.P.reshape(A * S, S)}
+        if self.obs_kind == kernels.OBS_ACTION:
+            tables["O"] = model.O.reshape(A * S, model.n_observations)
+        elif self.obs_kind == kernels.OBS_JOINT:
+            tables["O"] = model.O[0]  # for controllers that draw o' on its own
+        if model.is_pomdp:
+            tables["Z0"] = model.initial_observation
+        packed = {name: _alias_table(name, rows) for name, rows in tables.items()}
+        layout = np.zeros(kernels.ML_SIZE, dtype=np.uint64)
+        layout[kernels.ML_STATES] = S
+        layout[kernels.ML_ACTIONS] = A
+        layout[kernels.ML_OBS] = self.obs_kind
+        slots = {"start": kernels.ML_START, "P": kernels.ML_P, "O": kernels.ML_O, "Z0": kernels.ML_Z0}
+        offset = 0
+        blocks = []
+        for name, table in packed.items():
+            # Overflow markers hold positions inside one table: shift them with the table.
+            entries = table.entries.copy()
+            marked = entries >= np.uint64(0xFFFFFFFF00000000)
+            entries[marked] += np.uint64(offset)
+            blocks.append(entries)
+            layout[slots[name]] = offset
+            layout[slots[name] + 1] = table.width
+            offset += entries.size
+        for name in ("O", "Z0"):
+            if name not in packed:
+                layout[slots[name] + 1] = 1  # never read
+        self.model_tables = kernels.ModelTables(
+            np.concatenate(blocks), np.ascontiguousarray(model.scaled_rewards().reshape(-1)), layout
         )
-        self._r01 = np.ascontiguousarray(model.scaled_rewards().reshape(-1))
+        # O[0] for the joint (observation, action) rows of the policy tables.
+        # Always a fresh writable array: a read-only one (models freeze theirs) would make
+        # Numba compile a second specialisation of every kernel that takes it, and cached
+        # specialisations that differ only by "readonly" have collided (segfault).
+        self._obs = np.array(
+            model.O[0] if self.obs_kind == kernels.OBS_JOINT else np.zeros((1, 1)), order="C"
+        )
 
     # ----------------------------------------------------------------------------------
-    def _policy_tables(self, policy):
-        """Validated alias tables of the policy rows (positive actions only)."""
-        pi = check_memoryless_policy(self.model, policy)
-        table = _alias_table("policy", pi)
-        return table.threshold, table.outcome, table.alternative, table.width
+    def check_policy(self, policy) -> np.ndarray:
+        """The validated policy (:func:`saem_repro.policies.tabular.check_memoryless_policy`)
+        as a C-contiguous float64 array of shape ``(n_inputs, n_actions)``."""
+        return np.array(check_memoryless_policy(self.model, policy), dtype=np.float64, order="C")
+
+    def policy_tables(self, policy) -> kernels.PolicyTables:
+        """The kernels' :class:`~saem_repro.sampling.kernels.PolicyTables` of a validated policy."""
+        return kernels.policy_tables(self.check_policy(policy), self.obs_kind, self._obs, self.action_shift)
+
+    # Fixed-width float tables of the previous kernels, for the model-free baselines
+    # (saem_repro.sampling.legacy); built on first use.
+    def _legacy(self):
+        if not hasattr(self, "_legacy_tables"):
+            from saem_repro.sampling.legacy import legacy_tables
+
+            self._legacy_tables = legacy_tables(self.model)
+        return self._legacy_tables
+
+    @property
+    def _layout(self):
+        return self._legacy()[0]
+
+    @property
+    def _tables(self):
+        return self._legacy()[1]
+
+    @property
+    def _r01(self):
+        return self._legacy()[2]
 
     @staticmethod
     def _key(key) -> np.uint64:
         return np.uint64(check_int("key", key, low=0, high=_UINT64_MAX))
+
+    def expected_steps(self, m: int) -> float:
+        """``E[sum_i (T_i + 1)]`` for ``m`` trajectories."""
+        return m * (self.horizon + 1 if self.variant == "finite" else 1.0 / (1.0 - self.delta))
 
     # ----------------------------------------------------------------------------------
     def statistic(self, policy, m: int, key: int, *, parallel: bool | None = None) -> StatisticResult:
@@ -227,68 +285,55 @@ class SaemSampler:
         by default, threads when the call is large enough (:data:`PARALLEL_MIN_STEPS`) and
         Numba has more than one thread. The result is bit-identical either way.
         """
-        pol = self._policy_tables(policy)
+        pol = self.policy_tables(policy)
         m = _positive_int("m", m)
         # Threads only pay off once a call carries enough work (see PARALLEL_MIN_STEPS).
-        expected_steps = m * (self.horizon + 1 if self.variant == "finite" else 1.0 / (1.0 - self.delta))
         if parallel is None:
-            parallel = expected_steps >= PARALLEL_MIN_STEPS and numba.get_num_threads() > 1
-        kernel = kernels.statistic_kernel if parallel else kernels.statistic_kernel_serial
-        S, steps = kernel(
-            self._key(key),
-            m,
-            self._code,
-            self._log_length,
-            self._ratio,
-            self._horizon,
-            self.model.n_states,
-            self.n_inputs,
-            self.n_actions,
-            self.model.is_pomdp,
-            self._layout,
-            *self._tables,
-            *pol,
-            self._r01,
-        )
+            parallel = self.expected_steps(m) >= PARALLEL_MIN_STEPS and numba.get_num_threads() > 1
+        kernel = kernels.statistic_parallel if parallel else kernels.statistic_serial
+        S, steps = kernel(self.model_tables, pol, self.variant_params, self._key(key), m)
         return StatisticResult(
             S=S.reshape(self.n_inputs, self.n_actions), env_steps=int(steps), n_trajectories=m
         )
 
     def sample_trajectories(self, policy, m: int, key: int) -> list[Trajectory]:
         """The ``m`` trajectories that :meth:`statistic` uses for the same arguments."""
-        pol = self._policy_tables(policy)
+        pol = self.policy_tables(policy)
         m = _positive_int("m", m)
         k = self._key(key)
-        lengths = kernels.lengths_kernel(k, m, self._code, self._log_length, self._horizon)
+        lengths = kernels.lengths(k, m, self.variant_params)
         offsets = np.zeros(m + 1, dtype=np.int64)
         np.cumsum(lengths + 1, out=offsets[1:])
-        xu, r = kernels.trajectories_kernel(
-            k,
-            m,
-            self._code,
-            self._log_length,
-            self._horizon,
-            offsets,
-            self.model.n_states,
-            self.n_actions,
-            self.model.is_pomdp,
-            self._layout,
-            *self._tables,
-            *pol,
-            self._r01,
-        )
+        xu, r = kernels.trajectories(self.model_tables, pol, self._raw_params, k, m, offsets)
         xu = xu.astype(np.int64)
-        inputs, actions = np.divmod(xu, self.n_actions)
+        inputs = xu >> self.action_shift
+        actions = xu & ((1 << self.action_shift) - 1)
         return [Trajectory(inputs[a:b], actions[a:b], r[a:b]) for a, b in zip(offsets[:-1], offsets[1:])]
 
     def uniforms_used(self, env_steps: int, n_trajectories: int) -> int:
-        """Number of uniform draws a call with these totals consumed (kernels docstring)."""
-        per_traj = (0 if self._code == kernels.VARIANT_FINITE else 1) + 1
-        per_step = 2
+        """Number of RNG words a call with these totals consumed (kernels docstring)."""
+        per_traj = (0 if self._code == kernels.VARIANT_FINITE else 1) + 2 + int(self.model.is_pomdp)
+        per_next = 2 if self.obs_kind == kernels.OBS_ACTION else 1
+        return n_trajectories * per_traj + env_steps + (env_steps - n_trajectories) * per_next
+
+    def table_bytes(self) -> dict[str, int]:
+        """Memory of the sampling tables in bytes: ``model`` (packed alias words),
+        ``policy`` (for the uniform policy), ``rewards`` (dense ``A S^2`` doubles) and
+        ``model_nnz`` (positive entries of the tables the model bundle packs)."""
+        pol = self.policy_tables(self.model.uniform_policy())
+        nnz = int((self.model.start > 0).sum() + (self.model.P > 0).sum())
+        if self.obs_kind == kernels.OBS_ACTION:
+            nnz += int((self.model.O > 0).sum())
+        elif self.obs_kind == kernels.OBS_JOINT:
+            nnz += int((self.model.O[0] > 0).sum())
         if self.model.is_pomdp:
-            # o_0 per trajectory, o_{t+1} per step except the last one.
-            return n_trajectories * (per_traj + 1) + env_steps * (per_step + 1) - n_trajectories
-        return n_trajectories * per_traj + env_steps * per_step
+            nnz += int((self.model.initial_observation > 0).sum())
+        return {
+            "model": int(self.model_tables.entries.nbytes),
+            "policy": int(pol.entries.nbytes),
+            "rewards": int(self.model_tables.rewards.nbytes),
+            "model_nnz": nnz,
+        }
 
     def __repr__(self) -> str:
         extra = f", horizon={self.horizon}" if self.variant == "finite" else f", delta={self.delta}"

@@ -56,7 +56,7 @@ import math
 import numpy as np
 from numba import njit
 
-from saem_repro.sampling.kernels import (
+from saem_repro.sampling.legacy import (
     VARIANT_INFINITE,
     alias_draw,
     next_uniform,

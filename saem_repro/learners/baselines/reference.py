@@ -2,7 +2,7 @@
 
 Written from the equations in :mod:`saem_repro.learners.baselines.kernels`, not from the
 kernel code: an episode is an explicit loop over Python floats that reads its uniforms
-from the project's stream (:func:`saem_repro.sampling.kernels.uniforms_kernel`, the same
+from the project's stream (:func:`saem_repro.sampling.legacy.uniforms_kernel`, the same
 ``trajectory_seed(key, i)`` streams) and draws outcomes from the same alias tables with a
 Python transcription of the alias rule. Given the same inputs it must produce the same
 trajectories (hence the same visit counts) and the same tables up to rounding.
@@ -16,7 +16,7 @@ import numpy as np
 
 from saem_repro.learners.baselines.runner import METHODS, _hyper
 from saem_repro.models.tabular import TabularModel
-from saem_repro.sampling import kernels as sk
+from saem_repro.sampling import legacy as sk
 from saem_repro.sampling.sampler import SaemSampler, iteration_key
 
 
