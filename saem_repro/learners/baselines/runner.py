@@ -40,6 +40,7 @@ import pandas as pd
 from saem_repro.errors import check_int, check_real
 from saem_repro.evaluation.exact import make_value_function
 from saem_repro.learners.baselines import kernels
+from saem_repro.learners.saem import prepend_columns
 from saem_repro.models.tabular import TabularModel
 from saem_repro.sampling.sampler import SaemSampler, iteration_key
 
@@ -133,6 +134,48 @@ class BaselineResult:
     policy: np.ndarray
 
 
+class _Learning:
+    """One baseline run's state between calls of the episode kernel: the flat ``(X*A,)``
+    table ``q`` (``theta`` for REINFORCE), the ``(X*A,)`` visit counts, the kernel's
+    scratch ``aux``, the episode and step counts and the cumulative kernel time. Both
+    public runners drive it, so their episodes (and hence learning) are the same."""
+
+    def __init__(self, model: TabularModel, meth, hp, sampler: SaemSampler, q0: float, seed: int):
+        self.model, self.meth, self.hp, self.sampler = model, meth, hp, sampler
+        X, A = model.n_policy_inputs, model.n_actions
+        self.shape = (X, A)
+        self.q = np.full(X * A, 0.0 if meth.code == kernels.REINFORCE else float(q0))
+        self.visits = np.zeros(X * A, dtype=np.int64)
+        self.aux = np.zeros(X if meth.code == kernels.REINFORCE else X * A)
+        self.key = np.uint64(iteration_key(seed, 0))
+        self.episode, self.steps, self.learn = 0, 0, 0.0
+
+    def advance(self, episode_limit: int, step_limit: int) -> None:
+        """Run whole episodes until ``episode_limit`` episodes or ``step_limit`` steps."""
+        model, sampler = self.model, self.sampler
+        gamma, d = float(model.discount), float(sampler.delta)
+        t0 = time.perf_counter()
+        self.episode, self.steps = kernels.run_episodes(
+            self.meth.code, self.hp, self.key, self.episode, episode_limit, self.steps, step_limit,
+            math.log(d), gamma / d, gamma, model.n_states, self.shape[1], model.is_pomdp,
+            sampler._layout, *sampler._tables, sampler._r01, self.q, self.visits, self.aux,
+        )  # fmt: skip
+        self.learn += time.perf_counter() - t0
+
+    def policies(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(learned, behaviour)`` ``(X, A)`` policies of the current table."""
+        qt = self.q.reshape(self.shape)
+        if self.meth.code == kernels.REINFORCE:
+            pi = behaviour_policy(kernels.KIND_SOFTMAX, 1.0, qt)
+            return pi, pi
+        return greedy_policy(qt), behaviour_policy(self.meth.kind, self.hp[1], qt)
+
+
+def _insert_params(table: pd.DataFrame, params: dict, h: dict) -> None:
+    """Prepend the run parameters and ``hp_<name>`` hyper-parameters as constant columns."""
+    prepend_columns(table, {**params, **{f"hp_{k}": v for k, v in h.items()}})
+
+
 def run_baseline(
     model: TabularModel,
     method: str,
@@ -165,59 +208,25 @@ def run_baseline(
     if checkpoints.ndim != 1 or np.any(np.diff(checkpoints) <= 0) or checkpoints[0] < 0:
         raise ValueError("checkpoints: expected a strictly increasing 1-d array of step counts >= 0")
     value_of = make_value_function(model)
-    q = np.full(X * A, 0.0 if meth.code == kernels.REINFORCE else float(q0))
-    visits = np.zeros(X * A, dtype=np.int64)
-    aux = np.zeros(X if meth.code == kernels.REINFORCE else X * A)
-    key = np.uint64(iteration_key(seed, 0))
-    layout = sampler._layout
-    tables = sampler._tables
-    r01 = sampler._r01
-
-    def policies():
-        qt = q.reshape(X, A)
-        if meth.code == kernels.REINFORCE:
-            pi = behaviour_policy(kernels.KIND_SOFTMAX, 1.0, qt)
-            return pi, pi
-        return greedy_policy(qt), behaviour_policy(meth.kind, hp[1], qt)
-
+    run = _Learning(model, meth, hp, sampler, q0, seed)
     rows = []
-    episode, steps, learn = 0, 0, 0.0
     for j, stop in enumerate(checkpoints):
-        t0 = time.perf_counter()
-        episode, steps = kernels.run_episodes(
-            meth.code,
-            hp,
-            key,
-            episode,
-            _NO_EPISODE_LIMIT,
-            steps,
-            int(stop),
-            math.log(d),
-            gamma / d,
-            gamma,
-            model.n_states,
-            A,
-            model.is_pomdp,
-            layout,
-            *tables,
-            r01,
-            q,
-            visits,
-            aux,
-        )
-        learn += time.perf_counter() - t0
-        learned, behave = policies()
+        run.advance(_NO_EPISODE_LIMIT, int(stop))
+        learned, behave = run.policies()
         v = value_of(learned)
         vb = v if meth.code == kernels.REINFORCE else value_of(behave)
-        rows.append((j, int(steps), int(episode), v, vb, learn))
+        rows.append((j, int(run.steps), int(run.episode), v, vb, run.learn))
     table = pd.DataFrame(
         rows, columns=["iteration", "env_steps", "episodes", "value", "value_behaviour", "wall_time_s"]
     )
-    params = {"env": env_name or model.name, "algo": method, "seed": int(seed), "delta": d, "gamma": gamma}
-    params.update({f"hp_{k}": v for k, v in h.items()})
-    for i, (k, v) in enumerate(params.items()):
-        table.insert(i, k, v)
-    return BaselineResult(table=table, q=q.reshape(X, A), visits=visits.reshape(X, A), policy=policies()[0])
+    _insert_params(
+        table,
+        {"env": env_name or model.name, "algo": method, "seed": int(seed), "delta": d, "gamma": gamma},
+        h,
+    )
+    return BaselineResult(
+        table=table, q=run.q.reshape(X, A), visits=run.visits.reshape(X, A), policy=run.policies()[0]
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -250,32 +259,14 @@ def run_baseline_iterations(
     h, hp = _hyper(meth, hyper)
     sampler = SaemSampler(model, variant="infinite", delta=delta)
     gamma, d = float(model.discount), float(sampler.delta)
-    X, A = model.n_policy_inputs, model.n_actions
     value_of = make_value_function(model)
-    q = np.full(X * A, 0.0 if meth.code == kernels.REINFORCE else float(q0))
-    visits = np.zeros(X * A, dtype=np.int64)
-    aux = np.zeros(X if meth.code == kernels.REINFORCE else X * A)
-    key = np.uint64(iteration_key(seed, 0))
-
-    def policies():
-        qt = q.reshape(X, A)
-        if meth.code == kernels.REINFORCE:
-            pi = behaviour_policy(kernels.KIND_SOFTMAX, 1.0, qt)
-            return pi, pi
-        return greedy_policy(qt), behaviour_policy(meth.kind, hp[1], qt)
-
+    run = _Learning(model, meth, hp, sampler, q0, seed)
     rows = []
-    episode, steps, learn = 0, 0, 0.0
     for k in range(iterations + 1):
         if k:
-            t0 = time.perf_counter()
-            episode, steps = kernels.run_episodes(
-                meth.code, hp, key, episode, k * m, steps, _NO_EPISODE_LIMIT, math.log(d), gamma / d, gamma,
-                model.n_states, A, model.is_pomdp, sampler._layout, *sampler._tables, sampler._r01, q, visits, aux,
-            )  # fmt: skip
-            learn += time.perf_counter() - t0
-        learned, behave = policies()
-        rows.append((k, int(steps), value_of(learned), value_of(behave), learn))
+            run.advance(k * m, _NO_EPISODE_LIMIT)
+        learned, behave = run.policies()
+        rows.append((k, int(run.steps), value_of(learned), value_of(behave), run.learn))
         if progress is not None and k:
             progress(k)
     table = pd.DataFrame(rows, columns=["iteration", "env_steps", "value", "value_behaviour", "wall_time_s"])
@@ -287,10 +278,8 @@ def run_baseline_iterations(
         "delta": d,
         "gamma": gamma,
     }
-    params.update({f"hp_{k}": v for k, v in h.items()})
-    for i, (k, v) in enumerate(params.items()):
-        table.insert(i, k, v)
-    return LearningResult(table=table, policy=policies()[0])
+    _insert_params(table, params, h)
+    return LearningResult(table=table, policy=run.policies()[0])
 
 
 def _learner(method: str):
