@@ -203,6 +203,18 @@ def run_parameters(model, sampler, env_name, m, seed, schedule: str, q0, iterati
     }
 
 
+def check_run_options(iterations, eval_every, q0, schedule: str) -> tuple[int, int, float, StepSizes]:
+    """The checked options every SAEM learner shares, in the order they are checked:
+    ``iterations >= 0``, ``eval_every >= 1``, ``q0 >= 0`` (``Q`` is a weighted count) and
+    the parsed ``schedule``."""
+    return (
+        check_int("iterations", iterations, low=0),
+        check_int("eval_every", eval_every, low=1),
+        check_real("q0", q0, low=0.0),
+        parse_schedule(schedule),
+    )
+
+
 def prepend_columns(table: pd.DataFrame, params: dict) -> None:
     """Insert one constant column per ``params`` item at the front of ``table``, in order."""
     for i, (key, val) in enumerate(params.items()):
@@ -274,10 +286,7 @@ def run_saem(
         ``(model.n_policy_inputs, model.n_actions)``, ``policies`` of shape
         ``(K + 1, n_policy_inputs, n_actions)`` with ``keep_policies``.
     """
-    iterations = check_int("iterations", iterations, low=0)
-    eval_every = check_int("eval_every", eval_every, low=1)
-    q0 = check_real("q0", q0, low=0.0)  # Q is a weighted count
-    steps = parse_schedule(schedule)
+    iterations, eval_every, q0, steps = check_run_options(iterations, eval_every, q0, schedule)
     if delta is None and variant == "infinite" and model.discount < 1.0:
         delta = default_delta(model.discount)
     sampler = SaemSampler(model, variant=variant, delta=delta, horizon=horizon)

@@ -48,13 +48,12 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from saem_repro.errors import check_int, check_real
 from saem_repro.evaluation.exact import FiniteHorizonEvaluator, make_value_function
 from saem_repro.evaluation.fsc import FscEvaluator
 from saem_repro.learners.base import FunctionLearner, LearningResult
 from saem_repro.learners.saem import (
     DEFAULT_SCHEDULE,
-    parse_schedule,
+    check_run_options,
     policy_from_q,
     prepend_columns,
     run_parameters,
@@ -192,14 +191,14 @@ def run_saem_fsc(
     iterations: int,
     seed: int,
     *,
+    init: str = "uniform",
     schedule: str = DEFAULT_SCHEDULE,
     delta: float | None = None,
     variant: str = "infinite",
     horizon: int | None = None,
     q0: float = 0.0,
-    init: str = "uniform",
-    env_name: str | None = None,
     eval_every: int = 1,
+    env_name: str | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> SaemFscResult:
     """Run SAEM for an ``n_nodes``-node controller (module docstring).
@@ -213,11 +212,8 @@ def run_saem_fsc(
     """
     if isinstance(n_nodes, bool) or not isinstance(n_nodes, (int, np.integer)) or n_nodes <= 0:
         raise ControllerError(f"n_nodes: expected a positive integer, got {n_nodes!r}")
-    iterations = check_int("iterations", iterations, low=0)
-    q0 = check_real("q0", q0, low=0.0)  # Q is a weighted count
-    eval_every = check_int("eval_every", eval_every, low=1)
+    iterations, eval_every, q0, steps = check_run_options(iterations, eval_every, q0, schedule)
     n_nodes = int(n_nodes)
-    steps = parse_schedule(schedule)
     sampler = FscSampler(model, variant=variant, delta=delta, horizon=horizon)
     if sampler.variant == "finite" and (n_nodes > 1 or parse_init(init)[0] == "split"):
         raise ValueError("variant 'finite': the FSC evaluator computes discounted values; use N = 1")
