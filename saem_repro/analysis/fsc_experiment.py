@@ -266,29 +266,24 @@ def _pos(text: str) -> int:
     return v
 
 
+def _required(parser: argparse.ArgumentParser, *options) -> None:
+    """Add required options, each a flag (a string) or a ``(flag, type)`` pair."""
+    for option in options:
+        flag, kind = (option, None) if isinstance(option, str) else option
+        parser.add_argument(flag, type=kind, required=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = _Parser(prog="fsc_experiment")
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
     r = sub.add_parser("runs")
-    r.add_argument("--env", required=True)
-    r.add_argument("--label", required=True)
-    r.add_argument("--nodes", type=_pos, required=True)
-    r.add_argument("--m", type=_pos, required=True)
-    r.add_argument("--seeds", type=_seeds, required=True)
-    r.add_argument("--iterations", type=_pos, required=True)
-    r.add_argument("--schedule", required=True)
-    r.add_argument("--delta", type=float, required=True)
-    r.add_argument("--init", required=True)
+    _required(r, "--env", "--label", ("--nodes", _pos), ("--m", _pos), ("--seeds", _seeds))
+    _required(r, ("--iterations", _pos), "--schedule", ("--delta", float), "--init")
     r.add_argument("--checkpoints", type=_pos, default=25)
-    r.add_argument("--out", required=True)
+    _required(r, "--out")
     g = sub.add_parser("gradient")
-    g.add_argument("--env", required=True)
-    g.add_argument("--label", required=True)
-    g.add_argument("--nodes", type=_pos, required=True)
-    g.add_argument("--restarts", type=_pos, required=True)
-    g.add_argument("--steps", type=_pos, required=True)
-    g.add_argument("--lr", type=float, required=True)
-    g.add_argument("--out", required=True)
+    _required(g, "--env", "--label", ("--nodes", _pos), ("--restarts", _pos), ("--steps", _pos))
+    _required(g, ("--lr", float), "--out")
     rep = sub.add_parser("report")
     rep.add_argument("--runs", nargs="+", required=True)
     rep.add_argument("--gradient", nargs="+", required=True)
