@@ -758,7 +758,7 @@ def _python_saem(model, m, iterations, seed, schedule, **kwargs):
         ("chain", 50, "power:0.6", {"variant": "terminal"}, 4),
         ("hallway", 10, "burnin:3,power:0.7", {"delta": 0.99}, 1),
         ("hallway", 300, "constant:0.5", {"variant": "finite", "horizon": 20}, 5),
-        # >= PARALLEL_MIN_STEPS expected steps: the threaded kernel's branch (2 threads).
+        # >= PARALLEL_MIN_STEPS expected steps (the Python loop uses the threaded kernel).
         ("hallway", 300, "constant:0.5", {"delta": 0.99}, 3),
     ],
 )
