@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from saem_repro.errors import DiscountError, ModelError
+from saem_repro.models._arrays import axis_length, reject_first
 
 __all__ = ["TabularModel", "ModelError", "ROW_SUM_ATOL", "MAX_ABS_REWARD", "check_rewards"]
 
@@ -71,18 +72,18 @@ def _check_magnitude(name: str, arr: np.ndarray) -> None:
 
 def _check_stochastic(name: str, arr: np.ndarray, index_names: str) -> None:
     """Entries in [0, 1] and last axis summing to 1; error names the first bad row."""
-    bad = np.argwhere((arr < 0.0) | (arr > 1.0))
-    if bad.size:
-        idx = tuple(int(i) for i in bad[0])
-        raise ModelError(f"{name}[{idx}] = {arr[idx]!r} is not a probability in [0, 1]")
+    reject_first(
+        (arr < 0.0) | (arr > 1.0),
+        lambda idx: ModelError(f"{name}[{idx}] = {arr[idx]!r} is not a probability in [0, 1]"),
+    )
     sums = arr.sum(axis=-1)
-    off = np.argwhere(np.abs(sums - 1.0) > ROW_SUM_ATOL)
-    if off.size:
-        idx = tuple(int(i) for i in off[0])
-        raise ModelError(
+    reject_first(
+        np.abs(sums - 1.0) > ROW_SUM_ATOL,
+        lambda idx: ModelError(
             f"{name} row {index_names}={idx if len(idx) > 1 else idx[0]} sums to "
             f"{sums[idx]:.8g}, not 1 (tolerance {ROW_SUM_ATOL:g})"
-        )
+        ),
+    )
 
 
 def _names(kind: str, given, n: int) -> tuple[str, ...]:
@@ -167,13 +168,8 @@ class TabularModel:
             raise ModelError("observation_names given for a model without O")
 
     # -- sizes -------------------------------------------------------------------------
-    @property
-    def n_states(self) -> int:
-        return self.P.shape[1]
-
-    @property
-    def n_actions(self) -> int:
-        return self.P.shape[0]
+    n_states = axis_length("P", 1, "Number of states (axis 1 of ``P[a, s, s']``).")
+    n_actions = axis_length("P", 0, "Number of actions (axis 0 of ``P[a, s, s']``).")
 
     @property
     def n_observations(self) -> int:

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from saem_repro.errors import PolicyError
+from saem_repro.models._arrays import axis_length, reject_first
 
 __all__ = ["FiniteStateController", "ControllerError", "ROW_ATOL"]
 
@@ -47,19 +48,15 @@ def _check_table(name: str, arr, shape: tuple[int, ...]) -> np.ndarray:
     a = np.array(arr, dtype=np.float64, copy=True)
     if a.shape != shape:
         raise ControllerError(f"{name}: expected shape {shape}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        idx = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
-        raise ControllerError(f"{name}{list(idx)} is not finite")
-    if np.any(a < 0.0):
-        idx = tuple(int(i) for i in np.argwhere(a < 0.0)[0])
-        raise ControllerError(f"{name}{list(idx)} = {a[idx]!r} is negative")
+    reject_first(~np.isfinite(a), lambda idx: ControllerError(f"{name}{list(idx)} is not finite"))
+    reject_first(a < 0.0, lambda idx: ControllerError(f"{name}{list(idx)} = {a[idx]!r} is negative"))
     sums = a.sum(axis=-1)
-    off = np.argwhere(np.abs(sums - 1.0) > ROW_ATOL)
-    if off.size:
-        idx = tuple(int(i) for i in off[0])
-        raise ControllerError(
+    reject_first(
+        np.abs(sums - 1.0) > ROW_ATOL,
+        lambda idx: ControllerError(
             f"{name} row {list(idx)} sums to {sums[idx]:.12g}, not 1 (tolerance {ROW_ATOL:g})"
-        )
+        ),
+    )
     a.setflags(write=False)
     return a
 
@@ -87,17 +84,9 @@ class FiniteStateController:
         set_(self, "node", _check_table("node", self.node, (n, o, n)))
         set_(self, "initial", _check_table("initial", self.initial, (o, n)))
 
-    @property
-    def n_nodes(self) -> int:
-        return self.action.shape[0]
-
-    @property
-    def n_inputs(self) -> int:
-        return self.action.shape[1]
-
-    @property
-    def n_actions(self) -> int:
-        return self.action.shape[2]
+    n_nodes = axis_length("action", 0, "Number of nodes ``N`` (axis 0 of ``action[n, o, u]``).")
+    n_inputs = axis_length("action", 1, "Number of policy inputs ``O`` (axis 1 of ``action``).")
+    n_actions = axis_length("action", 2, "Number of actions ``A`` (axis 2 of ``action``).")
 
     # -- constructors --------------------------------------------------------------------
     @classmethod
