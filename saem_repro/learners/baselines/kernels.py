@@ -152,19 +152,9 @@ def run_episodes(
     ``layout``/``tab_*``/``r01`` are :class:`saem_repro.sampling.sampler.SaemSampler`'s
     model tables.
     """
-    kind = np.int64(hp[0])
-    param = hp[1]
-    alpha = hp[2]
-    lam = hp[3]
-    beta = hp[4]
-    start_off = layout[0]
-    start_w = layout[1]
-    p_off = layout[2]
-    p_w = layout[3]
-    o_off = layout[4]
-    o_w = layout[5]
-    z_off = layout[6]
-    z_w = layout[7]
+    kind, param, alpha, lam, beta = np.int64(hp[0]), hp[1], hp[2], hp[3], hp[4]
+    start_off, start_w, p_off, p_w = layout[0], layout[1], layout[2], layout[3]
+    o_off, o_w, z_off, z_w = layout[4], layout[5], layout[6], layout[7]
     n_inputs_actions = q.size
     p = np.empty(n_actions)
     p_next = np.empty(n_actions)
