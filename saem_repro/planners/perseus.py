@@ -311,37 +311,27 @@ def _fallback_successors(alphas, n_alpha, S, A, n_obs, o_ptr, o_idx, o_val):
 
 
 @njit(cache=True)
-def _backup(
-    b,
-    supp,
-    n_supp,
-    alphas,
-    alphaT,
-    n_alpha,
-    fallback,
-    S,
-    A,
-    n_obs,
-    gamma,
-    r,
-    p_ptr,
-    p_idx,
-    p_val,
-    o_ptr,
-    o_idx,
-    o_val,
-    ws_pa,
-    ws_mark,
-    ws_touched,
-    SC,
-    prob,
-    best_sc,
-    best_i,
-    succ_out,
-    vec_out,
-):
+def _backup_workspace(S, n_obs, n_alpha):
+    """Scratch arrays of :func:`_backup`: ``pa`` (S,), ``mark`` (S,), ``touched`` (S,),
+    ``SC`` (n_obs, n_alpha), ``prob``, ``best_sc``, ``best_i`` (n_obs,)."""
+    return (
+        np.zeros(S),
+        np.zeros(S, dtype=np.bool_),
+        np.empty(S, dtype=np.int64),
+        np.empty((n_obs, n_alpha)),
+        np.empty(n_obs),
+        np.empty(n_obs),
+        np.empty(n_obs, dtype=np.int64),
+    )
+
+
+@njit(cache=True)
+def _backup(b, supp, n_supp, alphas, alphaT, n_alpha, fallback, model, ws, succ_out, vec_out):
     """Point-based backup at ``b``: fills ``vec_out`` (S,) and ``succ_out`` (n_obs,),
-    returns the chosen action."""
+    returns the chosen action. ``model`` is :attr:`SparseModel.kernel_args`, ``ws`` the
+    tuple of :func:`_backup_workspace`."""
+    S, A, n_obs, gamma, r, p_ptr, p_idx, p_val, o_ptr, o_idx, o_val = model
+    ws_pa, ws_mark, ws_touched, SC, prob, best_sc, best_i = ws
     best_val = NEG_INF
     best_a = 0
     for a in range(A):
@@ -389,46 +379,13 @@ def _backup_many(beliefs, alphas, S, A, n_obs, gamma, r, p_ptr, p_idx, p_val, o_
     acts = np.empty(n, dtype=np.int64)
     succ = np.empty((n, n_obs), dtype=np.int64)
     supp = np.empty(S, dtype=np.int64)
-    pa = np.zeros(S)
-    mark = np.zeros(S, dtype=np.bool_)
-    touched = np.empty(S, dtype=np.int64)
-    SC = np.empty((n_obs, n_alpha))
     alphaT = np.ascontiguousarray(alphas.T)
-    prob = np.empty(n_obs)
-    best_sc = np.empty(n_obs)
-    best_i = np.empty(n_obs, dtype=np.int64)
+    model = (S, A, n_obs, gamma, r, p_ptr, p_idx, p_val, o_ptr, o_idx, o_val)
+    ws = _backup_workspace(S, n_obs, n_alpha)
     for k in range(n):
         b = beliefs[k]
         ns = _support(b, supp)
-        acts[k] = _backup(
-            b,
-            supp,
-            ns,
-            alphas,
-            alphaT,
-            n_alpha,
-            fallback,
-            S,
-            A,
-            n_obs,
-            gamma,
-            r,
-            p_ptr,
-            p_idx,
-            p_val,
-            o_ptr,
-            o_idx,
-            o_val,
-            pa,
-            mark,
-            touched,
-            SC,
-            prob,
-            best_sc,
-            best_i,
-            succ[k],
-            vecs[k],
-        )
+        acts[k] = _backup(b, supp, ns, alphas, alphaT, n_alpha, fallback, model, ws, succ[k], vecs[k])
     return vecs, acts, succ
 
 
@@ -502,14 +459,9 @@ def _perseus_stage(
     new_wit = np.empty(n_b, dtype=np.int64)
     n_new = 0
     n_backups = 0
-    pa = np.zeros(S)
-    mark = np.zeros(S, dtype=np.bool_)
-    touched = np.empty(S, dtype=np.int64)
-    SC = np.empty((n_obs, n_alpha))
     alphaT = np.ascontiguousarray(alphas.T)
-    prob = np.empty(n_obs)
-    best_sc = np.empty(n_obs)
-    best_i = np.empty(n_obs, dtype=np.int64)
+    model = (S, A, n_obs, gamma, r, p_ptr, p_idx, p_val, o_ptr, o_idx, o_val)
+    ws = _backup_workspace(S, n_obs, n_alpha)
     succ = np.empty(n_obs, dtype=np.int64)
     for k in range(n_b):
         idx = order[k]
@@ -520,35 +472,7 @@ def _perseus_stage(
         ns = b_ptr[idx + 1] - lo
         supp = b_idx[lo : lo + ns]
         vec = new[n_new]
-        a = _backup(
-            b,
-            supp,
-            ns,
-            alphas,
-            alphaT,
-            n_alpha,
-            fallback,
-            S,
-            A,
-            n_obs,
-            gamma,
-            r,
-            p_ptr,
-            p_idx,
-            p_val,
-            o_ptr,
-            o_idx,
-            o_val,
-            pa,
-            mark,
-            touched,
-            SC,
-            prob,
-            best_sc,
-            best_i,
-            succ,
-            vec,
-        )
+        a = _backup(b, supp, ns, alphas, alphaT, n_alpha, fallback, model, ws, succ, vec)
         n_backups += 1
         if _dot_sparse(vec, b, supp, ns) >= vold[idx]:
             new_act[n_new] = a
@@ -705,33 +629,29 @@ def _draw(ptr, idx, val, row, u):
 
 
 @njit(cache=True)
-def _simulate_block(
-    lo,
-    hi,
-    key,
-    horizon,
-    with_o0,
-    alphas,
-    alpha_actions,
-    start_ptr,
-    start_idx,
-    start_val,
-    z_ptr,
-    z_idx,
-    z_val,
-    Z0,
-    R,
-    O,
-    S,
-    gamma,
-    p_ptr,
-    p_idx,
-    p_val,
-    o_ptr,
-    o_idx,
-    o_val,
-    out,
-):
+def _simulate_block(lo, hi, key, horizon, with_o0, alphas, alpha_actions, sim, out):
+    """Episodes ``lo .. hi - 1`` of :func:`_simulate_kernel` into ``out[lo:hi]``; ``sim``
+    is the tuple :func:`simulate_greedy` builds (start and first-observation CSR rows,
+    ``Z0``, ``R``, ``O``, ``S``, ``gamma``, transition and observation CSR)."""
+    (
+        start_ptr,
+        start_idx,
+        start_val,
+        z_ptr,
+        z_idx,
+        z_val,
+        Z0,
+        R,
+        O,
+        S,
+        gamma,
+        p_ptr,
+        p_idx,
+        p_val,
+        o_ptr,
+        o_idx,
+        o_val,
+    ) = sim
     n_alpha = alphas.shape[0]
     alphaT = np.ascontiguousarray(alphas.T)
     tmp = np.empty(n_alpha)
@@ -805,63 +725,13 @@ SIM_BLOCKS = 64
 
 
 @njit(parallel=True, cache=True)
-def _simulate_kernel(
-    key,
-    n_episodes,
-    horizon,
-    with_o0,
-    alphas,
-    alpha_actions,
-    start_ptr,
-    start_idx,
-    start_val,
-    z_ptr,
-    z_idx,
-    z_val,
-    Z0,
-    R,
-    O,
-    S,
-    gamma,
-    p_ptr,
-    p_idx,
-    p_val,
-    o_ptr,
-    o_idx,
-    o_val,
-):
+def _simulate_kernel(key, n_episodes, horizon, with_o0, alphas, alpha_actions, sim):
     out = np.empty(n_episodes)
     n_blocks = min(SIM_BLOCKS, n_episodes)
     for blk in prange(n_blocks):
         lo = (blk * n_episodes) // n_blocks
         hi = ((blk + 1) * n_episodes) // n_blocks
-        _simulate_block(
-            lo,
-            hi,
-            key,
-            horizon,
-            with_o0,
-            alphas,
-            alpha_actions,
-            start_ptr,
-            start_idx,
-            start_val,
-            z_ptr,
-            z_idx,
-            z_val,
-            Z0,
-            R,
-            O,
-            S,
-            gamma,
-            p_ptr,
-            p_idx,
-            p_val,
-            o_ptr,
-            o_idx,
-            o_val,
-            out,
-        )
+        _simulate_block(lo, hi, key, horizon, with_o0, alphas, alpha_actions, sim, out)
     return out
 
 
@@ -1435,13 +1305,7 @@ def simulate_greedy(
     start_ptr, start_idx, start_val = _csr(sm.start[None, :])
     z_ptr, z_idx, z_val = _csr(sm.Z0)
     key = np.uint64(iteration_key(seed, 0) ^ 0x5045525345555331)  # "PERSEUS1": a stream family of its own
-    ret = _simulate_kernel(
-        key,
-        int(n_episodes),
-        H,
-        convention == "o0",
-        al,
-        acts,
+    sim = (
         start_ptr,
         start_idx,
         start_val,
@@ -1460,6 +1324,7 @@ def simulate_greedy(
         sm.o_idx,
         sm.o_val,
     )
+    ret = _simulate_kernel(key, int(n_episodes), H, convention == "o0", al, acts, sim)
     mean = float(np.mean(ret))
     ci = 1.96 * float(np.std(ret, ddof=1)) / math.sqrt(ret.size)
     trunc = model.discount**H * float(np.abs(model.R).max()) / (1.0 - model.discount)
