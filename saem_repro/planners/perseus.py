@@ -425,30 +425,14 @@ def _values(beliefs, b_ptr, b_idx, alphas, n_alpha):
 
 
 @njit(cache=True)
-def _perseus_stage(
-    beliefs,
-    b_ptr,
-    b_idx,
-    alphas,
-    actions,
-    order,
-    S,
-    A,
-    n_obs,
-    gamma,
-    r,
-    p_ptr,
-    p_idx,
-    p_val,
-    o_ptr,
-    o_idx,
-    o_val,
-):
+def _perseus_stage(beliefs, b_ptr, b_idx, alphas, actions, order, model):
     """One Perseus stage over the belief set: ``(vectors, actions, witnesses, n_backups)``.
 
     Beliefs are visited in ``order`` (a random permutation), skipping those already
     improved; this draws uniformly from the not-yet-improved set as the paper does.
+    ``model`` is :attr:`SparseModel.kernel_args`.
     """
+    S, A, n_obs, gamma, r, p_ptr, p_idx, p_val, o_ptr, o_idx, o_val = model
     n_b = beliefs.shape[0]
     n_alpha = alphas.shape[0]
     vold, arg = _values(beliefs, b_ptr, b_idx, alphas, n_alpha)
@@ -460,7 +444,6 @@ def _perseus_stage(
     n_new = 0
     n_backups = 0
     alphaT = np.ascontiguousarray(alphas.T)
-    model = (S, A, n_obs, gamma, r, p_ptr, p_idx, p_val, o_ptr, o_idx, o_val)
     ws = _backup_workspace(S, n_obs, n_alpha)
     succ = np.empty(n_obs, dtype=np.int64)
     for k in range(n_b):
@@ -771,30 +754,12 @@ def _sawtooth_value(b, supp, n_supp, corner, pts, pt_ptr, pt_idx, pt_gap, n_pts,
 
 
 @njit(cache=True)
-def _sawtooth_sweeps(
-    pts,
-    pt_ptr,
-    pt_idx,
-    values,
-    corner,
-    fib_q,
-    max_sweeps,
-    tol,
-    S,
-    A,
-    n_obs,
-    gamma,
-    r,
-    p_ptr,
-    p_idx,
-    p_val,
-    o_ptr,
-    o_idx,
-    o_val,
-):
+def _sawtooth_sweeps(pts, pt_ptr, pt_idx, values, corner, fib_q, max_sweeps, tol, model):
     """Gauss-Seidel upper-bound backups at the points (HSVI-style sawtooth, Hauskrecht 2000):
     ``v_k <- min(v_k, max_a [r(b_k,a) + gamma sum_o P(o|b_k,a) UB(tau(b_k,a,o))])``. Every
-    update keeps ``v_k >= V*(b_k)`` because the backup of an upper bound is one."""
+    update keeps ``v_k >= V*(b_k)`` because the backup of an upper bound is one.
+    ``model`` is :attr:`SparseModel.kernel_args`."""
+    S, A, n_obs, gamma, r, p_ptr, p_idx, p_val, o_ptr, o_idx, o_val = model
     n_pts = pts.shape[0]
     gap = np.empty(n_pts)
     for k in range(n_pts):
@@ -997,7 +962,7 @@ def _sawtooth_run(sm: SparseModel, pts, Q, max_sweeps: int, deadline=None, tol: 
             break
         before = values.copy()
         ts = time.perf_counter()
-        _sawtooth_sweeps(pts, ptr, idx, values, corner, Q, 1, 0.0, *ka)
+        _sawtooth_sweeps(pts, ptr, idx, values, corner, Q, 1, 0.0, ka)
         sweep_time = time.perf_counter() - ts
         corner = np.minimum(corner, values[: sm.S])
         if np.max(before - values) <= tol * max(1.0, float(np.abs(values).max())):
@@ -1204,7 +1169,7 @@ def perseus(
             break
         ts = time.perf_counter()
         order = rng.permutation(B.shape[0]).astype(np.int64)
-        new, new_act, new_wit, n_backups = _perseus_stage(B, b_ptr, b_idx, vecs, acts, order, *ka)
+        new, new_act, new_wit, n_backups = _perseus_stage(B, b_ptr, b_idx, vecs, acts, order, ka)
         graph_err = np.nan
         if policy_iteration:
             succ = _graph_successors(B, new_wit, new_act, new, *ka)
@@ -1347,7 +1312,7 @@ def warm_perseus_kernels() -> None:
     B = np.array([[0.5, 0.5], [0.85, 0.15]])
     b_ptr, b_idx = _csr_support(B)
     vecs, acts = blind_policy_vectors(m)
-    new, new_act, new_wit, _ = _perseus_stage(B, b_ptr, b_idx, vecs, acts, np.arange(2, dtype=np.int64), *ka)
+    new, new_act, new_wit, _ = _perseus_stage(B, b_ptr, b_idx, vecs, acts, np.arange(2, dtype=np.int64), ka)
     succ = _graph_successors(B, new_wit, new_act, new, *ka)
     _evaluate_graph(new.copy(), new_act, succ, 1e-6, 10, *_graph_args(sm))
     _backup_many(B, vecs, *ka)
