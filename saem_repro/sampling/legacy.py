@@ -18,7 +18,16 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from saem_repro.sampling.kernels import VARIANT_FINITE, VARIANT_INFINITE, build_alias
+from saem_repro.sampling.kernels import (
+    VARIANT_FINITE,
+    VARIANT_INFINITE,
+    _mix,
+    _next,
+    _seed,
+    _to_unit,
+    build_alias,
+    uniforms,
+)
 
 __all__ = [
     "VARIANT_FINITE",
@@ -33,51 +42,26 @@ __all__ = [
     "uniforms_kernel",
 ]
 
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
-_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
-_MIX2 = np.uint64(0x94D049BB133111EB)
-_INDEX_SALT = np.uint64(0xD1B54A32D192ED03)
-_TWO_POW_M53 = 1.0 / 9007199254740992.0
-
 
 @njit(cache=True)
 def splitmix64_mix(z):
-    """SplitMix64 finaliser: a bijective 64-bit mixing function."""
-    z = (z ^ (z >> np.uint64(30))) * _MIX1
-    z = (z ^ (z >> np.uint64(27))) * _MIX2
-    return z ^ (z >> np.uint64(31))
+    """SplitMix64 finaliser: a bijective 64-bit mixing function (the kernels' own)."""
+    return _mix(z)
 
 
 @njit(cache=True)
 def trajectory_seed(key, i):
-    """xoshiro256** state ``(s0, s1, s2, s3)`` of trajectory ``i`` under ``key``.
-
-    The trajectory seed ``h = mix(key ^ mix(i + salt))`` is expanded into four words by
-    the SplitMix64 sequence ``mix(h + k * golden)``, the seeding recommended for xoshiro.
-    """
-    h = splitmix64_mix(key ^ splitmix64_mix(np.uint64(i) + _INDEX_SALT))
-    s0 = splitmix64_mix(h + _GOLDEN)
-    s1 = splitmix64_mix(h + _GOLDEN * np.uint64(2))
-    s2 = splitmix64_mix(h + _GOLDEN * np.uint64(3))
-    s3 = splitmix64_mix(h + _GOLDEN * np.uint64(4))
-    return s0, s1, s2, s3
+    """xoshiro256** state ``(s0, s1, s2, s3)`` of trajectory ``i`` under ``key``: the
+    kernels' seeding (``h = mix(key ^ mix(i + salt))`` expanded by the SplitMix64
+    sequence ``mix(h + k * golden)``)."""
+    return _seed(key, i)
 
 
 @njit(cache=True)
 def next_uniform(s0, s1, s2, s3):
     """One xoshiro256** step: ``(u, s0, s1, s2, s3)`` with ``u`` in [0, 1), 53 bits."""
-    x = s1 * np.uint64(5)
-    x = (x << np.uint64(7)) | (x >> np.uint64(57))
-    result = x * np.uint64(9)
-    t = s1 << np.uint64(17)
-    s2 ^= s0
-    s3 ^= s1
-    s1 ^= s2
-    s0 ^= s3
-    s2 ^= t
-    s3 = (s3 << np.uint64(45)) | (s3 >> np.uint64(19))
-    # The 53-bit value fits an int64, whose conversion to double is one instruction.
-    return float(np.int64(result >> np.uint64(11))) * _TWO_POW_M53, s0, s1, s2, s3
+    result, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+    return _to_unit(result), s0, s1, s2, s3
 
 
 @njit(cache=True)
@@ -127,14 +111,9 @@ def lengths_kernel(key, m, variant, log_length_param, horizon):
     return lengths
 
 
-@njit(cache=True)
-def uniforms_kernel(key, i, n):
-    """The first ``n`` uniforms of trajectory stream ``i`` under ``key`` (for tests)."""
-    out = np.empty(n)
-    s0, s1, s2, s3 = trajectory_seed(key, i)
-    for j in range(n):
-        out[j], s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
-    return out
+#: The first ``n`` uniforms of trajectory stream ``i`` under ``key`` (for tests): the
+#: kernels' :func:`saem_repro.sampling.kernels.uniforms`, the same stream and conversion.
+uniforms_kernel = uniforms
 
 
 class AliasTable(NamedTuple):
