@@ -188,6 +188,15 @@ def _support(b, out):
 
 
 @njit(cache=True)
+def O_entry(o_ptr, o_idx, o_val, row, o):
+    """``O`` entry ``o`` of CSR row ``row`` (rows are short: a linear scan)."""
+    for j in range(o_ptr[row], o_ptr[row + 1]):
+        if o_idx[j] == o:
+            return o_val[j]
+    return 0.0
+
+
+@njit(cache=True)
 def _dot_sparse(alpha, b, supp, n_supp):
     acc = 0.0
     for k in range(n_supp):
@@ -223,15 +232,28 @@ def _clear(pa, mark, touched, n_t):
 
 
 @njit(cache=True)
-def _best_successors(
-    a, alphaT, n_alpha, S, n_obs, o_ptr, o_idx, o_val, pa, touched, n_t, fallback, SC, prob, best_sc, best_i
-):
+def _argmax_row(row, n):
+    """``(max, argmax)`` of ``row[:n]`` (``n >= 1``); ties go to the first index."""
+    best = row[0]
+    arg = 0
+    for i in range(1, n):
+        if row[i] > best:
+            best = row[i]
+            arg = i
+    return best, arg
+
+
+@njit(cache=True)
+def _best_successors(a, alphaT, n_alpha, S, n_obs, o_ptr, o_idx, o_val, ws, n_t, fallback, best_i):
     """``best_i[o] = i*(a, o)`` and ``best_sc[o]`` = its score (module docstring); returns
     ``sum_o best_sc[o]`` over observations possible at ``pa``.
 
     ``alphaT`` is (S, n_alpha), so the innermost loop runs over vectors contiguously (SIMD);
-    ``SC`` (n_obs, >= n_alpha) is a workspace holding ``score[o, i]``.
+    ``ws`` is :func:`_backup_workspace`'s tuple: ``pa`` and ``touched`` as
+    :func:`_propagate` left them, ``SC`` (n_obs, >= n_alpha) holding ``score[o, i]``,
+    ``prob`` and ``best_sc`` (n_obs,).
     """
+    pa, _mark, touched, SC, prob, best_sc, _best_i = ws
     for o in range(n_obs):
         prob[o] = 0.0
         best_sc[o] = NEG_INF
@@ -259,15 +281,8 @@ def _best_successors(
     total = 0.0
     for o in range(n_obs):
         if prob[o] > 0.0:
-            srow = SC[o]
-            m = srow[0]
-            k = 0
-            for i in range(1, n_alpha):
-                if srow[i] > m:
-                    m = srow[i]
-                    k = i
+            m, best_i[o] = _argmax_row(SC[o], n_alpha)
             best_sc[o] = m
-            best_i[o] = k
             total += m
     return total
 
@@ -331,29 +346,12 @@ def _backup(b, supp, n_supp, alphas, alphaT, n_alpha, fallback, model, ws, succ_
     returns the chosen action. ``model`` is :attr:`SparseModel.kernel_args`, ``ws`` the
     tuple of :func:`_backup_workspace`."""
     S, A, n_obs, gamma, r, p_ptr, p_idx, p_val, o_ptr, o_idx, o_val = model
-    ws_pa, ws_mark, ws_touched, SC, prob, best_sc, best_i = ws
+    ws_pa, ws_mark, ws_touched, _SC, _prob, _best_sc, best_i = ws
     best_val = NEG_INF
     best_a = 0
     for a in range(A):
         n_t = _propagate(b, supp, n_supp, a, S, p_ptr, p_idx, p_val, ws_pa, ws_mark, ws_touched)
-        total = _best_successors(
-            a,
-            alphaT,
-            n_alpha,
-            S,
-            n_obs,
-            o_ptr,
-            o_idx,
-            o_val,
-            ws_pa,
-            ws_touched,
-            n_t,
-            fallback,
-            SC,
-            prob,
-            best_sc,
-            best_i,
-        )
+        total = _best_successors(a, alphaT, n_alpha, S, n_obs, o_ptr, o_idx, o_val, ws, n_t, fallback, best_i)
         _clear(ws_pa, ws_mark, ws_touched, n_t)
         val = 0.0
         for k in range(n_supp):
@@ -400,13 +398,7 @@ def _argmax_dot(alphaT, n_alpha, b, supp, n_supp, tmp):
         arow = alphaT[s]
         for i in range(n_alpha):
             tmp[i] += w * arow[i]
-    best = tmp[0]
-    arg = 0
-    for i in range(1, n_alpha):
-        if tmp[i] > best:
-            best = tmp[i]
-            arg = i
-    return best, arg
+    return _argmax_row(tmp, n_alpha)
 
 
 @njit(cache=True)
@@ -482,36 +474,15 @@ def _graph_successors(
     fallback = _fallback_successors(alphas, n_alpha, S, A, n_obs, o_ptr, o_idx, o_val)
     succ = np.empty((n_alpha, n_obs), dtype=np.int64)
     supp = np.empty(S, dtype=np.int64)
-    pa = np.zeros(S)
-    mark = np.zeros(S, dtype=np.bool_)
-    touched = np.empty(S, dtype=np.int64)
-    SC = np.empty((n_obs, n_alpha))
+    ws = _backup_workspace(S, n_obs, n_alpha)
+    pa, mark, touched = ws[0], ws[1], ws[2]
     alphaT = np.ascontiguousarray(alphas.T)
-    prob = np.empty(n_obs)
-    best_sc = np.empty(n_obs)
     for n in range(n_alpha):
         b = beliefs[witness[n]]
         ns = _support(b, supp)
         a = node_actions[n]
         n_t = _propagate(b, supp, ns, a, S, p_ptr, p_idx, p_val, pa, mark, touched)
-        _best_successors(
-            a,
-            alphaT,
-            n_alpha,
-            S,
-            n_obs,
-            o_ptr,
-            o_idx,
-            o_val,
-            pa,
-            touched,
-            n_t,
-            fallback,
-            SC,
-            prob,
-            best_sc,
-            succ[n],
-        )
+        _best_successors(a, alphaT, n_alpha, S, n_obs, o_ptr, o_idx, o_val, ws, n_t, fallback, succ[n])
         _clear(pa, mark, touched, n_t)
     return succ
 
@@ -831,15 +802,6 @@ def _sawtooth_sweeps(pts, pt_ptr, pt_idx, values, corner, fib_q, max_sweeps, tol
         if delta <= tol:
             break
     return sweeps
-
-
-@njit(cache=True)
-def O_entry(o_ptr, o_idx, o_val, row, o):
-    """``O`` entry ``o`` of CSR row ``row`` (rows are short: a linear scan)."""
-    for j in range(o_ptr[row], o_ptr[row + 1]):
-        if o_idx[j] == o:
-            return o_val[j]
-    return 0.0
 
 
 # -- Python API --------------------------------------------------------------------------------------
@@ -1267,28 +1229,10 @@ def simulate_greedy(
     if acts.shape != (al.shape[0],) or acts.min() < 0 or acts.max() >= sm.A:
         raise ArgumentError("actions: expected one action index in range per alpha vector")
     H = default_horizon(model) if horizon is None else check_int("horizon", horizon, low=1)
-    start_ptr, start_idx, start_val = _csr(sm.start[None, :])
-    z_ptr, z_idx, z_val = _csr(sm.Z0)
     key = np.uint64(iteration_key(seed, 0) ^ 0x5045525345555331)  # "PERSEUS1": a stream family of its own
-    sim = (
-        start_ptr,
-        start_idx,
-        start_val,
-        z_ptr,
-        z_idx,
-        z_val,
-        sm.Z0,
-        sm.R,
-        sm.O,
-        sm.S,
-        sm.gamma,
-        sm.p_ptr,
-        sm.p_idx,
-        sm.p_val,
-        sm.o_ptr,
-        sm.o_idx,
-        sm.o_val,
-    )
+    # The CSR rows of the start distribution and of Z0, then the model (see _simulate_block).
+    sim = (*_csr(sm.start[None, :]), *_csr(sm.Z0), sm.Z0, sm.R, sm.O, sm.S, sm.gamma)
+    sim = sim + (sm.p_ptr, sm.p_idx, sm.p_val, sm.o_ptr, sm.o_idx, sm.o_val)
     ret = _simulate_kernel(key, int(n_episodes), H, convention == "o0", al, acts, sim)
     mean = float(np.mean(ret))
     ci = 1.96 * float(np.std(ret, ddof=1)) / math.sqrt(ret.size)
