@@ -11,6 +11,7 @@ configfile: "config/config.yaml"
 
 from saem_repro.workflow_config import (
     check_config,
+    check_resource_rules,
     check_schema,
     coerce_config,
     output_dirs,
@@ -39,6 +40,8 @@ include: "workflow/rules/report.smk"
 include: "workflow/rules/analysis.smk"
 include: "workflow/rules/fsc.smk"
 include: "workflow/rules/beyond.smk"
+
+check_resource_rules(config, [r.name for r in workflow.rules])  # a typo in resources.rules
 
 
 rule all:

@@ -171,3 +171,15 @@ properties:
     properties:
       run_mem_mb: {type: integer, minimum: 100, default: 1000}
       run_runtime_min: {type: integer, minimum: 1, default: 20}
+      rules:
+        type: object
+        description: >
+          Per-rule resources, e.g. {figures: {mem_mb: 4000, runtime: 10, threads: 1}};
+          unknown rule names are refused. Used by cluster executors (profiles/slurm).
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          properties:
+            mem_mb: {type: integer, minimum: 100}
+            runtime: {type: integer, minimum: 1}
+            threads: {type: integer, minimum: 1, maximum: 256}

@@ -251,3 +251,35 @@ def run_targets(config: dict, suffix: str = ".parquet", results: str | None = No
         for m in spec["ms"]
         for seed in config["seeds"]
     ]
+
+
+def rule_resources(config: dict, rule: str, *, mem_mb: int, runtime: int, threads: int = 1) -> dict:
+    """Resources of one workflow rule: its built-in values, overridden by ``resources.rules.<rule>``.
+
+    ``mem_mb`` (MB) and ``runtime`` (minutes) are Snakemake's standard resources, which the
+    SLURM executor turns into ``sbatch --mem`` and ``--time``; ``threads`` becomes
+    ``--cpus-per-task`` (and ``NUMBA_NUM_THREADS`` of the runs). No result depends on them.
+    The older keys ``resources.run_mem_mb`` / ``run_runtime_min`` still set the ``run`` rule.
+
+    Returns
+    -------
+    dict
+        ``{"mem_mb": int, "runtime": int, "threads": int}``.
+    """
+    res = config.get("resources") or {}
+    chosen = {"mem_mb": mem_mb, "runtime": runtime, "threads": threads}
+    if rule == "run":
+        chosen["mem_mb"] = res.get("run_mem_mb", mem_mb)
+        chosen["runtime"] = res.get("run_runtime_min", runtime)
+    chosen.update((res.get("rules") or {}).get(rule) or {})
+    return chosen
+
+
+def check_resource_rules(config: dict, rules) -> None:
+    """Refuse a ``resources.rules.<name>`` entry that names no rule of the workflow (a typo)."""
+    known = set(rules)
+    for name in (config.get("resources") or {}).get("rules") or {}:
+        if name not in known:
+            raise ConfigError(
+                f"config key 'resources.rules.{name}': no rule of that name (rules: {', '.join(sorted(known))})"
+            )

@@ -415,3 +415,19 @@ def test_lint_is_clean(tmp_path):
     workdir = _copy_workflow(tmp_path)
     proc = _snakemake(workdir, "--lint", "--configfile", QUICK, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_per_rule_resources_reach_the_jobs(tmp_path):
+    """resources.rules.<rule> from a config file sets that rule's jobs' mem_mb, runtime and threads
+    (what a cluster executor submits); a rule name that does not exist stops before any job."""
+    workdir = _copy_workflow(tmp_path)
+    (workdir / "res.yaml").write_text(
+        "resources:\n  rules:\n    figures: {mem_mb: 4321, runtime: 17}\n    run: {mem_mb: 1357}\n"
+    )
+    proc = _snakemake(workdir, "--cores", "2", "--configfile", "res.yaml", "-n", timeout=180)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    text = proc.stdout + proc.stderr
+    assert "mem_mb=4321" in text and "runtime=17" in text and "mem_mb=1357" in text
+    (workdir / "typo.yaml").write_text("resources:\n  rules:\n    figurse: {mem_mb: 500}\n")
+    proc = _snakemake(workdir, "--cores", "2", "--configfile", "typo.yaml", "-n", timeout=180)
+    assert proc.returncode != 0 and "resources.rules.figurse" in proc.stdout + proc.stderr

@@ -10,12 +10,14 @@ from saem_repro.errors import ConfigError
 from saem_repro.models.registry import default_delta
 from saem_repro.workflow_config import (
     check_config,
+    check_resource_rules,
     coerce_config,
     env_discount,
     env_file,
     output_dirs,
     resolve_delta,
     resolve_profile,
+    rule_resources,
     run_targets,
 )
 
@@ -105,3 +107,30 @@ def test_check_config_validates_file_envs_and_curve_seeds(tmp_path):
     config["figures"]["curve_seeds"] = [99]
     with pytest.raises(ConfigError, match="figures.curve_seeds"):
         check_config(config)
+
+
+def test_rule_resources_from_the_config():
+    """Built-in values unless resources.rules.<rule> overrides them; the older run_* keys set the run rule."""
+    config = _default()
+    assert rule_resources(config, "figures", mem_mb=2000, runtime=5) == {
+        "mem_mb": 2000,
+        "runtime": 5,
+        "threads": 1,
+    }
+    config["resources"]["run_mem_mb"] = 1234
+    assert rule_resources(config, "run", mem_mb=1000, runtime=20)["mem_mb"] == 1234
+    config["resources"]["rules"] = {"figures": {"mem_mb": 4321, "threads": 2}, "run": {"runtime": 7}}
+    assert rule_resources(config, "figures", mem_mb=2000, runtime=5) == {
+        "mem_mb": 4321,
+        "runtime": 5,
+        "threads": 2,
+    }
+    assert rule_resources(config, "run", mem_mb=1000, runtime=20) == {
+        "mem_mb": 1234,
+        "runtime": 7,
+        "threads": 1,
+    }
+    check_resource_rules(config, ["figures", "run", "summary"])
+    config["resources"]["rules"]["figurse"] = {"mem_mb": 500}
+    with pytest.raises(ConfigError, match="resources.rules.figurse"):
+        check_resource_rules(config, ["figures", "run", "summary"])

@@ -16,9 +16,9 @@ rule aggregate:
         final_md=f"{RESULTS}/final.md",
     log:
         f"{LOGS}/aggregate.log",
-    threads: 1
+    threads: res("aggregate", 2000, 5)["threads"]
     resources:
-        mem_mb=2000,
-        runtime=5,
+        mem_mb=res("aggregate", 2000, 5)["mem_mb"],
+        runtime=res("aggregate", 2000, 5)["runtime"],
     script:
         "../scripts/aggregate.py"

@@ -17,10 +17,10 @@ rule schedule_sweep:
         out=lambda w, output: output.csv.removesuffix(".csv"),
     log:
         f"{LOGS}/schedule_sweep.log",
-    threads: 1
+    threads: res("schedule_sweep", 2000, 60)["threads"]
     resources:
-        mem_mb=2000,
-        runtime=60,
+        mem_mb=res("schedule_sweep", 2000, 60)["mem_mb"],
+        runtime=res("schedule_sweep", 2000, 60)["runtime"],
     shell:
         "NUMBA_NUM_THREADS={threads} python workflow/scripts/schedule_sweep.py"
         " --references {input.references} --out {params.out} > {log} 2>&1"

@@ -1,5 +1,5 @@
 # Shared definitions for the rules.
-from saem_repro.workflow_config import env_file, resolve_delta
+from saem_repro.workflow_config import env_file, resolve_delta, rule_resources
 
 ENVS = config["envs"]
 SEEDS = config["seeds"]
@@ -29,3 +29,8 @@ def env_source(env):
 def model_files():
     """Every .pomdp file the configured envs read."""
     return sorted({f for f in (env_file(e, s) for e, s in ENVS.items()) if f is not None})
+
+
+def res(rule, mem_mb, runtime, threads=1):
+    """Resources of ``rule`` (built-in values, overridden by config ``resources.rules``)."""
+    return rule_resources(config, rule, mem_mb=mem_mb, runtime=runtime, threads=threads)

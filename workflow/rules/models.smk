@@ -12,10 +12,10 @@ rule builtin_model:
         model="hallway|tiger",
     log:
         f"{LOGS}/model_{{model}}.log",
-    threads: 1
+    threads: res("builtin_model", 500, 5)["threads"]
     resources:
-        mem_mb=500,
-        runtime=5,
+        mem_mb=res("builtin_model", 500, 5)["mem_mb"],
+        runtime=res("builtin_model", 500, 5)["runtime"],
     shell:
         "python -c 'import sys; from saem_repro.models import load_env;"
         " from saem_repro.models.pomdp_format import write_pomdp;"
@@ -31,9 +31,9 @@ rule warm_jit:
         "results/jit/compile.tsv",
     log:
         "logs/warm_jit.log",
-    threads: 1
+    threads: res("warm_jit", 1000, 10)["threads"]
     resources:
-        mem_mb=1000,
-        runtime=10,
+        mem_mb=res("warm_jit", 1000, 10)["mem_mb"],
+        runtime=res("warm_jit", 1000, 10)["runtime"],
     shell:
         "python -m saem_repro warm-jit --out {output} > {log} 2>&1"

@@ -15,10 +15,10 @@ rule reference_values:
         reference=config["reference"],
     log:
         f"{LOGS}/reference_values.log",
-    threads: 1
+    threads: res("reference_values", 1000, 10)["threads"]
     resources:
-        mem_mb=1000,
-        runtime=10,
+        mem_mb=res("reference_values", 1000, 10)["mem_mb"],
+        runtime=res("reference_values", 1000, 10)["runtime"],
     script:
         "../scripts/reference_values.py"
 
@@ -38,10 +38,10 @@ rule figures:
         envs=list(ENVS),
     log:
         f"{LOGS}/figures.log",
-    threads: 1
+    threads: res("figures", 2000, 5)["threads"]
     resources:
-        mem_mb=2000,
-        runtime=5,
+        mem_mb=res("figures", 2000, 5)["mem_mb"],
+        runtime=res("figures", 2000, 5)["runtime"],
     script:
         "../scripts/figures.py"
 
@@ -65,10 +65,10 @@ rule theorem1_env:
         seed=config["theorem1"]["seed"],
     log:
         f"{LOGS}/theorem1_{{env}}.log",
-    threads: 1
+    threads: res("theorem1_env", 2000, 20)["threads"]
     resources:
-        mem_mb=2000,
-        runtime=20,
+        mem_mb=res("theorem1_env", 2000, 20)["mem_mb"],
+        runtime=res("theorem1_env", 2000, 20)["runtime"],
     script:
         "../scripts/theorem1.py"
 
@@ -85,10 +85,10 @@ rule theorem1:
         tex=f"{RESULTS}/theorem1.tex",
     log:
         f"{LOGS}/theorem1.log",
-    threads: 1
+    threads: res("theorem1", 1000, 5)["threads"]
     resources:
-        mem_mb=1000,
-        runtime=5,
+        mem_mb=res("theorem1", 1000, 5)["mem_mb"],
+        runtime=res("theorem1", 1000, 5)["runtime"],
     script:
         "../scripts/theorem1_table.py"
 
@@ -110,9 +110,9 @@ rule summary:
         profile=PROFILE,
     log:
         f"{LOGS}/summary.log",
-    threads: 1
+    threads: res("summary", 2000, 5)["threads"]
     resources:
-        mem_mb=2000,
-        runtime=5,
+        mem_mb=res("summary", 2000, 5)["mem_mb"],
+        runtime=res("summary", 2000, 5)["runtime"],
     script:
         "../scripts/summary.py"

@@ -27,10 +27,10 @@ rule run:
         ),
         q0=config["saem"].get("q0", 0.0),
         out_dir=lambda w: f"{RESULTS}/runs/{w.env}/m{w.m}",
-    threads: 1
+    threads: res("run", 1000, 20)["threads"]
     resources:
-        mem_mb=config.get("resources", {}).get("run_mem_mb", 1000),
-        runtime=config.get("resources", {}).get("run_runtime_min", 20),
+        mem_mb=res("run", 1000, 20)["mem_mb"],
+        runtime=res("run", 1000, 20)["runtime"],
     shell:
         "NUMBA_NUM_THREADS={threads} python workflow/scripts/run_seeds.py --env {params.source}"
         " --label {wildcards.env} --m {wildcards.m} --seeds {params.seeds} --iterations {params.iterations}"
