@@ -25,35 +25,16 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
+from workflow_helpers import QUICK, REPO, copy_workflow, snakemake
 
 from saem_repro.workflow_config import run_targets
 
-REPO = Path(__file__).resolve().parents[1]
-WORKFLOW_FILES = ["Snakefile", "config", "workflow", "profiles"]
-QUICK = "config/quick.yaml"
-
 pytestmark = pytest.mark.slow
 
-
-def _copy_workflow(dest: Path) -> Path:
-    for name in WORKFLOW_FILES:
-        src = REPO / name
-        if src.is_dir():
-            shutil.copytree(src, dest / name, ignore=shutil.ignore_patterns(".snakemake", "__pycache__"))
-        else:
-            shutil.copy2(src, dest / name)
-    return dest
-
-
-def _snakemake(workdir: Path, *args: str, timeout: float = 300, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "snakemake", *args],
-        cwd=workdir,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        **kwargs,
-    )
+# One home for the workflow-copy and snakemake-call helpers (shared with the SLURM,
+# determinism and soak tests).
+_copy_workflow = copy_workflow
+_snakemake = snakemake
 
 
 #: The quick profile's output directories (a non-default profile never writes to results/).
