@@ -877,7 +877,16 @@ def _sparse_model(n_states: int, seed: int = 0):
 def bench_memory(rows: Rows, cfg: Config, models: dict) -> None:
     """Bytes of the packed alias tables against the non-zeros they represent, and the
     previous fixed-width format (16 bytes per column, every row as wide as the widest)."""
-    from saem_repro.sampling.legacy import legacy_tables
+
+    def fixed_width_bytes(model) -> int:
+        # The previous format (removed with saem_repro/sampling/legacy.py): per table
+        # (start, P, and for a POMDP O and Z0) n_rows * widest support columns of a float64
+        # threshold, an int32 outcome and an int32 alternative.
+        S, A = model.n_states, model.n_actions
+        tables = [model.start[None, :], model.P.reshape(A * S, S)]
+        if model.is_pomdp:
+            tables += [model.O.reshape(A * S, model.n_observations), model.initial_observation]
+        return sum(16 * t.shape[0] * int((t > 0).sum(axis=1).max()) for t in tables)
 
     cases = dict(models)
     for n in (100, 300) if cfg.quick else (100, 300, 1000):
@@ -885,8 +894,7 @@ def bench_memory(rows: Rows, cfg: Config, models: dict) -> None:
     for env, model in cases.items():
         sampler = SaemSampler(model, delta=ENV_DELTAS.get(env, 0.99))
         mem = sampler.table_bytes()
-        _, (thr, out, alt), _ = legacy_tables(model)
-        old = thr.nbytes + out.nbytes + alt.nbytes
+        old = fixed_width_bytes(model)
         rows.add(
             "memory",
             env,

@@ -15,7 +15,7 @@ from saem_repro.learners.baselines.reference import reference_run
 from saem_repro.learners.baselines.runner import _hyper
 from saem_repro.models import chain
 from saem_repro.planners.mdp import optimal_mdp
-from saem_repro.sampling import legacy as sk
+from saem_repro.sampling import kernels as sk
 from saem_repro.sampling.sampler import SaemSampler, iteration_key
 
 HYPER = {
@@ -57,12 +57,7 @@ def _kernel(
         math.log(d),
         model.discount / d,
         model.discount,
-        model.n_states,
-        model.n_actions,
-        model.is_pomdp,
-        sampler._layout,
-        *sampler._tables,
-        sampler._r01,
+        sampler.model_tables,
         q,
         visits,
         aux,
@@ -70,10 +65,16 @@ def _kernel(
 
 
 @pytest.mark.parametrize("method", sorted(METHODS))
-@pytest.mark.parametrize("pomdp", [False, True])
-def test_kernel_matches_python_reference(method, pomdp):
-    """Same streams and tables -> identical trajectories (visit counts) and the same tables."""
-    model = random_model(7, S=5, A=3, n_obs=4 if pomdp else None, gamma=0.9)
+@pytest.mark.parametrize("obs", ["mdp", "pomdp_action_O", "pomdp_state_O"])
+def test_kernel_matches_python_reference(method, obs):
+    """Same streams and tables -> identical trajectories (visit counts) and the same tables,
+    for an MDP and for POMDPs whose observations do (rows ``a S + s'``) or do not (rows
+    ``s'``, Hallway's case) depend on the action."""
+    model = random_model(
+        7, S=5, A=3, n_obs=None if obs == "mdp" else 4, gamma=0.9, action_dependent_O=obs == "pomdp_action_O"
+    )
+    kinds = {"mdp": sk.OBS_NONE, "pomdp_action_O": sk.OBS_ACTION, "pomdp_state_O": sk.OBS_JOINT}
+    assert SaemSampler(model).obs_kind == kinds[obs]
     delta, n_episodes = 0.93, 40
     q_ref, n_ref, aux_ref, steps_ref = reference_run(
         model, method, seed=3, n_episodes=n_episodes, delta=delta, q0=0.5, **HYPER[method]
@@ -171,7 +172,7 @@ def test_reinforce_update_is_an_unbiased_policy_gradient():
     # and removes most of its variance.
     baseline = np.full(X, value(theta0))
     n_ep = 20_000
-    lengths = sk.lengths_kernel(np.uint64(iteration_key(5, 0)), n_ep, sk.VARIANT_INFINITE, math.log(delta), 0)
+    lengths = sk.lengths(np.uint64(iteration_key(5, 0)), n_ep, sampler.variant_params)
     grads = np.empty((n_ep, X * A))
     for i in range(n_ep):
         q = theta0.copy()

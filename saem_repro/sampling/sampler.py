@@ -244,27 +244,6 @@ class SaemSampler:
         """The kernels' :class:`~saem_repro.sampling.kernels.PolicyTables` of a validated policy."""
         return kernels.policy_tables(self.check_policy(policy), self.obs_kind, self._obs, self.action_shift)
 
-    # Fixed-width float tables of the previous kernels, for the model-free baselines
-    # (saem_repro.sampling.legacy); built on first use.
-    def _legacy(self):
-        if not hasattr(self, "_legacy_tables"):
-            from saem_repro.sampling.legacy import legacy_tables
-
-            self._legacy_tables = legacy_tables(self.model)
-        return self._legacy_tables
-
-    @property
-    def _layout(self):
-        return self._legacy()[0]
-
-    @property
-    def _tables(self):
-        return self._legacy()[1]
-
-    @property
-    def _r01(self):
-        return self._legacy()[2]
-
     @staticmethod
     def _key(key) -> np.uint64:
         return np.uint64(check_int("key", key, low=0, high=_UINT64_MAX))

@@ -1,14 +1,21 @@
 """Numba kernels of the model-free baselines: MC control, Q-learning, Sarsa(lambda), REINFORCE.
 
-Every method consumes the same kind of data as SAEM (:mod:`saem_repro.sampling.kernels`):
-episodes ``i = 0, 1, ...`` that start from the start distribution, each drawn from its own
-xoshiro256** stream ``trajectory_seed(key, i)``, with a geometric length
-``T ~ (1 - delta) delta^T`` (the first uniform of the stream) and the same model tables
-and alias draws. Per step ``t`` the uniforms are used in SAEM's order: the action ``u_t``,
-the next state ``s_{t+1}``, and for a POMDP the next observation ``o_{t+1}``, which is
-drawn at the last step too (the bootstrapping methods need it; SAEM stops one draw
-earlier). The policy input ``x_t`` is the state of an MDP and the current observation of
-a POMDP (memoryless policies); Hallway's reset after the goal is part of its ``P``.
+Every method consumes the same kind of data as SAEM, drawn with the project's sampling
+primitives (:mod:`saem_repro.sampling.kernels`, imported, not copied): episodes
+``i = 0, 1, ...`` that start from the start distribution, each drawn from its own
+xoshiro256** stream ``_seed(key, i)`` / ``_next``, with a geometric length
+``T ~ (1 - delta) delta^T`` (the first word of the stream, converted by ``_to_unit``, the
+inversion of the kernels' ``_block_lengths``) and the model's packed alias tables
+(:class:`~saem_repro.sampling.kernels.ModelTables`, drawn with ``_draw``). Words per
+episode, in SAEM's order: ``T``, ``x_0`` (start table), for a POMDP ``o_0`` (table
+``Z0``); then per step ``t``: the action ``u_t`` (a word converted to a uniform, see
+below), the next state ``s_{t+1}`` (table ``P``) and, for a POMDP, the next observation
+``o_{t+1}`` (table ``O``: rows ``s'`` when the model's observations do not depend on the
+action, rows ``a S + s'`` otherwise), which is drawn at the last step too (the
+bootstrapping methods need it; SAEM stops one draw earlier). The policy changes after
+every step, so unlike SAEM no (observation, action) pair is drawn jointly. The policy input
+``x_t`` is the state of an MDP and the current observation of a POMDP (memoryless
+policies); Hallway's reset after the goal is part of its ``P``.
 
 Discounting. Rewards are the model's scaled rewards ``r_t`` in [0, 1]. A truncated episode
 is not a terminal event: with ``rho = gamma / delta`` the return
@@ -56,12 +63,24 @@ import math
 import numpy as np
 from numba import njit
 
-from saem_repro.sampling.legacy import (
-    VARIANT_INFINITE,
-    alias_draw,
-    next_uniform,
-    trajectory_length,
-    trajectory_seed,
+from saem_repro.sampling.kernels import (
+    ML_ACTIONS,
+    ML_O,
+    ML_O_W,
+    ML_OBS,
+    ML_P,
+    ML_P_W,
+    ML_START,
+    ML_START_W,
+    ML_STATES,
+    ML_Z0,
+    ML_Z0_W,
+    OBS_ACTION,
+    OBS_NONE,
+    _draw,
+    _next,
+    _seed,
+    _to_unit,
 )
 
 MC = 0
@@ -128,14 +147,7 @@ def run_episodes(
     log_delta,
     rho,
     gamma,
-    n_states,
-    n_actions,
-    is_pomdp,
-    layout,
-    tab_thr,
-    tab_out,
-    tab_alt,
-    r01,
+    model,
     q,
     visits,
     aux,
@@ -149,12 +161,16 @@ def run_episodes(
     baselines for REINFORCE) are updated in place. An episode is run only if it fits the
     budget entirely (its length is the first draw of its stream, so this is known before
     it starts); the first episode that does not fit is left for the next call.
-    ``layout``/``tab_*``/``r01`` are :class:`saem_repro.sampling.sampler.SaemSampler`'s
-    model tables.
+    ``model`` is :class:`saem_repro.sampling.sampler.SaemSampler`'s ``model_tables``.
     """
     kind, param, alpha, lam, beta = np.int64(hp[0]), hp[1], hp[2], hp[3], hp[4]
-    start_off, start_w, p_off, p_w = layout[0], layout[1], layout[2], layout[3]
-    o_off, o_w, z_off, z_w = layout[4], layout[5], layout[6], layout[7]
+    me, r01, ml = model.entries, model.rewards, model.layout
+    n_states, n_actions, obs_kind = np.int64(ml[ML_STATES]), np.int64(ml[ML_ACTIONS]), ml[ML_OBS]
+    is_pomdp = obs_kind != OBS_NONE
+    # Observation rows: a*S + s' when O depends on the action, s' otherwise.
+    o_row_a = n_states if obs_kind == OBS_ACTION else 0
+    start_off, start_w, p_off, p_w = ml[ML_START], ml[ML_START_W], ml[ML_P], ml[ML_P_W]
+    o_off, o_w, z_off, z_w = ml[ML_O], ml[ML_O_W], ml[ML_Z0], ml[ML_Z0_W]
     n_inputs_actions = q.size
     p = np.empty(n_actions)
     p_next = np.empty(n_actions)
@@ -166,8 +182,9 @@ def run_episodes(
     a = 0
     i = first_episode
     while i < stop_episode:
-        s0, s1, s2, s3 = trajectory_seed(key, i)
-        T, s0, s1, s2, s3 = trajectory_length(VARIANT_INFINITE, log_delta, 0, s0, s1, s2, s3)
+        s0, s1, s2, s3 = _seed(key, i)
+        w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+        T = np.int64(math.floor(math.log1p(-_to_unit(w)) / log_delta))
         if steps_done + T + 1 > stop_at:
             break
         if T + 1 > cap:
@@ -175,31 +192,33 @@ def run_episodes(
             buf_x = np.empty(cap, dtype=np.int64)
             buf_u = np.empty(cap, dtype=np.int64)
             buf_r = np.empty(cap)
-        u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
-        s = alias_draw(tab_thr, tab_out, tab_alt, start_off, start_w, u)
+        w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+        s = np.int64(_draw(me, start_off, start_w, w))
         if is_pomdp:
-            u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
-            x = alias_draw(tab_thr, tab_out, tab_alt, z_off + s * z_w, z_w, u)
+            w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+            x = np.int64(_draw(me, z_off + np.uint64(s) * z_w, z_w, w))
         else:
             x = s
         if method == SARSA:
             for j in range(n_inputs_actions):
                 aux[j] = 0.0
             behaviour_row(KIND_EPSILON, param, q, x, n_actions, p)
-            u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
+            w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+            u = _to_unit(w)
             a = draw_action(p, n_actions, u)
         for t in range(T + 1):
             if method != SARSA:
                 behaviour_row(kind, param, q, x, n_actions, p)
-                u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
+                w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                u = _to_unit(w)
                 a = draw_action(p, n_actions, u)
-            u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
+            w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
             row = a * n_states + s
-            s_next = alias_draw(tab_thr, tab_out, tab_alt, p_off + row * p_w, p_w, u)
+            s_next = np.int64(_draw(me, p_off + np.uint64(row) * p_w, p_w, w))
             r = r01[row * n_states + s_next]
             if is_pomdp:
-                u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
-                x_next = alias_draw(tab_thr, tab_out, tab_alt, o_off + (a * n_states + s_next) * o_w, o_w, u)
+                w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                x_next = np.int64(_draw(me, o_off + np.uint64(a * o_row_a + s_next) * o_w, o_w, w))
             else:
                 x_next = s_next
             xa = x * n_actions + a
@@ -216,7 +235,8 @@ def run_episodes(
                 behaviour_row(KIND_EPSILON, param, q, x_next, n_actions, p_next)
                 nb = x_next * n_actions
                 if t < T:
-                    u, s0, s1, s2, s3 = next_uniform(s0, s1, s2, s3)
+                    w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                    u = _to_unit(w)
                     a_next = draw_action(p_next, n_actions, u)
                     target = q[nb + a_next]
                 else:

@@ -1,11 +1,13 @@
 """Plain-Python reference of the baseline kernels (test oracle, ~10^5 steps/s).
 
 Written from the equations in :mod:`saem_repro.learners.baselines.kernels`, not from the
-kernel code: an episode is an explicit loop over Python floats that reads its uniforms
-from the project's stream (:func:`saem_repro.sampling.legacy.uniforms_kernel`, the same
-``trajectory_seed(key, i)`` streams) and draws outcomes from the same alias tables with a
-Python transcription of the alias rule. Given the same inputs it must produce the same
-trajectories (hence the same visit counts) and the same tables up to rounding.
+kernel code: an episode is an explicit loop over Python floats that reads its words from
+the project's streams replayed in plain Python
+(:class:`saem_repro.oracles.reference.Xoshiro256`, stream ``i`` of the run's key) and
+draws outcomes from the sampler's packed alias tables with the plain-Python draw rule
+(:func:`saem_repro.oracles.reference.packed_draw`), in the order the kernels' module
+docstring states. Given the same inputs it must produce the same trajectories (hence the
+same visit counts) and the same tables up to rounding.
 """
 
 from __future__ import annotations
@@ -16,29 +18,9 @@ import numpy as np
 
 from saem_repro.learners.baselines.runner import METHODS, _hyper
 from saem_repro.models.tabular import TabularModel
-from saem_repro.sampling import legacy as sk
+from saem_repro.oracles.reference import Xoshiro256, packed_draw
+from saem_repro.sampling import kernels as sk
 from saem_repro.sampling.sampler import SaemSampler, iteration_key
-
-
-class _Stream:
-    """The uniforms of one episode stream, consumed in order."""
-
-    def __init__(self, key: np.uint64, i: int, n: int) -> None:
-        self._u = [float(v) for v in sk.uniforms_kernel(key, i, n)]
-        self._k = 0
-
-    def __call__(self) -> float:
-        u = self._u[self._k]
-        self._k += 1
-        return u
-
-
-def _alias(tables, offset: int, width: int, u: float) -> int:
-    """Column ``j = floor(u w)``; keep its outcome if the fraction is below the threshold."""
-    thr, out, alt = tables
-    v = u * width
-    j = min(int(v), width - 1)
-    return int(out[offset + j]) if v - j < thr[offset + j] else int(alt[offset + j])
 
 
 def _behaviour(kind: int, param: float, row: list[float]) -> list[float]:
@@ -68,9 +50,15 @@ def reference_run(
     h, hp = _hyper(meth, hyper)
     kind, param = int(hp[0]), float(hp[1])
     sampler = SaemSampler(model, variant="infinite", delta=delta)
-    tables = sampler._tables
-    lay = [int(v) for v in sampler._layout]
-    r01 = sampler._r01
+    me = sampler.model_tables.entries
+    lay = [int(v) for v in sampler.model_tables.layout]
+    r01 = sampler.model_tables.rewards.tolist()
+    start, start_w = lay[sk.ML_START], lay[sk.ML_START_W]
+    p_off, p_w = lay[sk.ML_P], lay[sk.ML_P_W]
+    o_off, o_w = lay[sk.ML_O], lay[sk.ML_O_W]
+    z_off, z_w = lay[sk.ML_Z0], lay[sk.ML_Z0_W]
+    # Observation rows s' (O independent of the action) or a*S + s'.
+    o_row_a = model.n_states if lay[sk.ML_OBS] == sk.OBS_ACTION else 0
     S, A, X = model.n_states, model.n_actions, model.n_policy_inputs
     gamma, d = float(model.discount), float(sampler.delta)
     rho = gamma / d
@@ -79,15 +67,14 @@ def reference_run(
     N = [[0] * A for _ in range(X)]
     base = [0.0] * X
     E = [[0.0] * A for _ in range(X)]
-    key = np.uint64(iteration_key(seed, 0))
+    key = int(iteration_key(seed, 0))
     steps = 0
     for i in range(n_episodes):
-        u0 = float(sk.uniforms_kernel(key, i, 1)[0])
-        T = math.floor(math.log1p(-u0) / math.log(d))
-        rnd = _Stream(key, i, 3 * T + 6)
-        rnd()
-        s = _alias(tables, lay[0], lay[1], rnd())
-        x = _alias(tables, lay[6] + s * lay[7], lay[7], rnd()) if model.is_pomdp else s
+        rng = Xoshiro256(key, i)
+        rnd = rng.unit
+        T = math.floor(math.log1p(-rnd()) / math.log(d))
+        s = packed_draw(me, start, start_w, rng.word())
+        x = packed_draw(me, z_off + s * z_w, z_w, rng.word()) if model.is_pomdp else s
         E = [[0.0] * A for _ in range(X)]
         if method == "sarsa_lambda":
             a = _draw(_behaviour(0, param, Q[x]), rnd())
@@ -96,9 +83,9 @@ def reference_run(
             if method != "sarsa_lambda":
                 p = _behaviour(1 if reinforce else kind, 1.0 if reinforce else param, Q[x])
                 a = _draw(p, rnd())
-            s2 = _alias(tables, lay[2] + (a * S + s) * lay[3], lay[3], rnd())
+            s2 = packed_draw(me, p_off + (a * S + s) * p_w, p_w, rng.word())
             r = float(r01[(a * S + s) * S + s2])
-            x2 = _alias(tables, lay[4] + (a * S + s2) * lay[5], lay[5], rnd()) if model.is_pomdp else s2
+            x2 = packed_draw(me, o_off + (a * o_row_a + s2) * o_w, o_w, rng.word()) if model.is_pomdp else s2
             if method == "qlearning":
                 N[x][a] += 1
                 Q[x][a] += h["alpha"] * (r + gamma * max(Q[x2]) - Q[x][a])

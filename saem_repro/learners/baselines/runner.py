@@ -24,7 +24,8 @@ at once. Both are exact values (:func:`saem_repro.evaluation.exact.make_value_fu
 in the model's original reward units; the learners see the scaled rewards in [0, 1].
 
 Randomness: one key per run, ``iteration_key(seed, 0)`` (SAEM's iterations use keys
-``k >= 1``), episode ``i`` drawn from ``trajectory_seed(key, i)``: a pure function of
+``k >= 1``), episode ``i`` drawn from the xoshiro256** stream ``i`` of that key with the
+model's packed alias tables (:mod:`saem_repro.sampling.kernels`): a pure function of
 ``(model, method, hyper-parameters, seed, budget)``, single-threaded.
 """
 
@@ -157,8 +158,7 @@ class _Learning:
         t0 = time.perf_counter()
         self.episode, self.steps = kernels.run_episodes(
             self.meth.code, self.hp, self.key, self.episode, episode_limit, self.steps, step_limit,
-            math.log(d), gamma / d, gamma, model.n_states, self.shape[1], model.is_pomdp,
-            sampler._layout, *sampler._tables, sampler._r01, self.q, self.visits, self.aux,
+            math.log(d), gamma / d, gamma, sampler.model_tables, self.q, self.visits, self.aux,
         )  # fmt: skip
         self.learn += time.perf_counter() - t0
 
