@@ -109,6 +109,43 @@ def test_tuning_picks_the_best_grid_point_on_tuning_seeds():
     assert tuned.score.iloc[1] > tuned.score.iloc[0]
 
 
+@pytest.mark.parametrize(
+    "env, variant, horizon",
+    [("chain", "infinite", None), ("hallway", "infinite", None), ("chain", "finite", 20)],
+)
+def test_checkpoint_curve_reads_like_a_run_evaluating_every_iterate(env, variant, horizon):
+    """saem_curve evaluates only the iterates a summary reads; value_at on its steps must equal
+    value_at on a run that evaluates every iterate (same seed, same learning), and it stops
+    at the last iterate within the budget."""
+    from saem_repro.learners.saem import run_saem
+
+    model = chain() if env == "chain" else hallway()
+    delta = 0.99 if env == "hallway" else None
+    budget, m = 100_000, 2
+    steps = beyond.eval_steps(budget, [12_345])
+    curve = beyond.saem_curve(
+        model, m=m, budget=budget, seed=4, delta=delta, steps=steps, variant=variant, horizon=horizon,
+        objective_steps=[12_345],
+    )  # fmt: skip
+    assert len(curve) < 0.3 * curve.iteration.iloc[-1]  # it did skip iterates
+    full = run_saem(
+        model, m, int(curve.iteration.iloc[-1]) + 3, 4, delta=delta, variant=variant, horizon=horizon
+    )
+    table = full.table
+    assert table.env_steps.iloc[-1] > budget >= curve.env_steps.iloc[-1]
+    assert table.env_steps[table.iteration == curve.iteration.iloc[-1] + 1].iloc[0] > budget
+    within = table[table.env_steps <= budget]
+    if variant == "finite":  # run_saem's value is the H-step objective; saem_curve's is discounted
+        np.testing.assert_array_equal(
+            beyond.value_at(curve, [12_345], "value_horizon"), beyond.value_at(within, [12_345])
+        )
+    else:
+        np.testing.assert_array_equal(beyond.value_at(curve, steps), beyond.value_at(within, steps))
+    np.testing.assert_array_equal(
+        curve.env_steps, within.set_index("iteration").env_steps.loc[curve.iteration].to_numpy()
+    )
+
+
 def test_reported_and_tuning_seeds_must_be_disjoint():
     with pytest.raises(ValueError, match="beyond.tune_seeds: seed 3"):
         beyond.reported_seeds({"seeds": 5, "tune_seeds": [3, 100]})

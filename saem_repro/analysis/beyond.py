@@ -27,12 +27,15 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
+from numba import njit
 
 from saem_repro.evaluation.exact import make_value_function, mdp_policy_q
 from saem_repro.learners import saem as saem_mod
-from saem_repro.learners.baselines import METHODS, run_baseline
+from saem_repro.learners.baselines import METHODS, log_checkpoints, run_baseline
 from saem_repro.models.tabular import TabularModel
 from saem_repro.oracles.expected_statistic import expected_statistic
+from saem_repro.sampling import kernels as sampling_kernels
+from saem_repro.sampling.sampler import SaemSampler
 
 #: Every algorithm of the comparison, in table order.
 ALGOS = ("saem", "mc_egreedy", "mc_softmax", "qlearning", "sarsa_lambda", "reinforce")
@@ -43,9 +46,115 @@ CURVE_COLUMNS = ["seed", "iteration", "env_steps", "value", "value_behaviour", "
 # --------------------------------------------------------------------------------------
 # One run of any algorithm, on the env-step axis
 # --------------------------------------------------------------------------------------
-def saem_iterations_for(budget: int, m: int, mean_length: float) -> int:
-    """Iterations that cover ``budget`` steps with margin (the table is then cut at it)."""
-    return int(math.ceil(1.2 * budget / (m * mean_length))) + 2
+def eval_steps(budget: int, extra: Sequence[int] = ()) -> np.ndarray:
+    """The env-step counts at which runs are evaluated: :func:`log_grid` from 100 to
+    ``budget`` at 40 per decade (the finest grid any summary reads: the steps-to-90 % of
+    :func:`terminal_summary`; the figures read 10 per decade from 1000) plus ``extra``
+    (the configured score and report steps) up to ``budget``."""
+    budget = int(budget)
+    grid = log_grid(100, budget, per_decade=40) if budget > 100 else np.array([budget], dtype=np.int64)
+    extra = np.asarray([int(s) for s in extra if 0 < int(s) <= budget], dtype=np.int64)
+    return np.unique(np.concatenate((grid, extra)))
+
+
+@njit(cache=True)
+def _iteration_steps(seed, m, var, budget):
+    """``steps[k]``: env steps sampled by SAEM iteration ``k = 1, 2, ...`` of a run with
+    ``seed`` (``sum_i (T_i + 1)`` over the lengths drawn from the streams of
+    ``iteration_key(seed, k)``, the first word of each trajectory: the policy does not
+    enter), for every iteration whose cumulative count stays ``<= budget`` and the first
+    one beyond it; ``steps[0] = 0``."""
+    out = [np.int64(0)]
+    total = np.int64(0)
+    k = np.uint64(1)
+    while total <= budget:
+        n = np.int64(0)
+        for t in sampling_kernels.lengths(sampling_kernels.seed_sequence_key(seed, k), m, var):
+            n += t + 1
+        out.append(n)
+        total += n
+        k += np.uint64(1)
+    return np.array(out)
+
+
+def saem_curve(
+    model: TabularModel,
+    *,
+    m: int,
+    budget: int,
+    seed: int,
+    delta: float | None,
+    steps: Sequence[int],
+    schedule: str | None = None,
+    variant: str = "infinite",
+    horizon: int | None = None,
+    objective_steps: Sequence[int] = (),
+) -> pd.DataFrame:
+    """SAEM up to ``budget`` env steps, evaluated only where a summary reads it.
+
+    The run is :func:`saem_repro.learners.saem.run_saem` with exactly the iterations
+    ``k = 1..K`` whose cumulative env steps stay within ``budget`` (an iteration's steps
+    are known before it runs: they are its trajectory lengths, each stream's first word,
+    :func:`_iteration_steps`; checked against the run's own count). Of its iterates
+    ``pi_0..pi_K`` only ``pi_0``, ``pi_K`` and those that :func:`value_at` returns for
+    some ``s`` in ``steps`` (the last iterate with ``env_steps <= s``) are evaluated, so
+    :func:`value_at` on ``steps`` equals that of a run evaluating every iterate; the
+    learning is unchanged. ``value`` is the discounted value (also for the finite
+    variant, whose own H-step objective, eq. 32, goes to ``value_horizon`` at the
+    iterates read at ``objective_steps``, NaN elsewhere). ``wall_time_s`` is the run's
+    learning time, on its last row only (NaN before).
+    """
+    from saem_repro.evaluation.exact import FiniteHorizonEvaluator
+    from saem_repro.models.registry import default_delta
+
+    m, budget = int(m), int(budget)
+    if variant == "infinite" and delta is None and model.discount < 1.0:
+        delta = default_delta(model.discount)  # run_saem's default
+    run_delta = delta if variant == "infinite" else None
+    sampler = SaemSampler(model, variant=variant, delta=run_delta, horizon=horizon)
+    cum = np.cumsum(_iteration_steps(np.uint64(seed), m, sampler.variant_params, budget))
+    K = int(np.searchsorted(cum, budget, side="right") - 1)  # the last iterate within budget
+    res = saem_mod.run_saem(
+        model,
+        m,
+        K,
+        seed,
+        schedule=schedule or saem_mod.DEFAULT_SCHEDULE,
+        delta=run_delta,
+        variant=variant,
+        horizon=horizon,
+        eval_every=max(K, 1),
+        keep_policies=True,
+    )
+    sampled = int(res.table.env_steps.iloc[-1])
+    if sampled != int(cum[K]):
+        raise RuntimeError(
+            f"saem_curve: predicted {int(cum[K])} env steps for {K} iterations, run_saem sampled "
+            f"{sampled} (did the kernels' streams change?)"
+        )
+    cum = cum[: K + 1]
+
+    def read_at(s):
+        return np.searchsorted(cum, np.asarray(s, dtype=np.int64), side="right") - 1
+
+    ks = np.unique(np.concatenate(([0, K], read_at(steps)))).astype(np.int64)
+    value_of = make_value_function(model)
+    values = [value_of(res.policies[k]) for k in ks]
+    table = pd.DataFrame(
+        {
+            "seed": int(seed),
+            "iteration": ks,
+            "env_steps": cum[ks].astype(np.int64),
+            "value": values,
+            "value_behaviour": values,
+            "wall_time_s": np.where(ks == K, float(res.table.wall_time_s.iloc[-1]), np.nan),
+        }
+    )
+    if variant == "finite":
+        objective = FiniteHorizonEvaluator(model, sampler.horizon).value
+        wanted = set(read_at(objective_steps).tolist()) if len(objective_steps) else set()
+        table["value_horizon"] = [objective(res.policies[k]) if k in wanted else np.nan for k in ks]
+    return table
 
 
 def run_algo(
@@ -58,40 +167,37 @@ def run_algo(
     hp: Mapping,
     variant: str = "infinite",
     horizon: int | None = None,
+    extra_steps: Sequence[int] = (),
+    objective_steps: Sequence[int] = (),
 ) -> pd.DataFrame:
     """One run of ``algo`` (``"saem"`` or a baseline) up to ``budget`` env steps;
-    columns :data:`CURVE_COLUMNS`. SAEM uses ``hp["m"]`` and the default step sizes."""
+    columns :data:`CURVE_COLUMNS` (and ``value_horizon`` for the finite variant). SAEM
+    uses ``hp["m"]`` and the project's default step sizes
+    (:data:`saem_repro.learners.saem.DEFAULT_SCHEDULE`) unless ``hp["schedule"]`` says
+    otherwise, and is evaluated on :func:`eval_steps` (:func:`saem_curve`); the baselines
+    at their log checkpoints and ``extra_steps`` (the steps a summary reads exactly)."""
+    steps = eval_steps(budget, extra_steps)
     if algo == "saem":
-        m = int(hp["m"])
-        if variant == "finite":
-            mean_length = horizon + 1
-        else:
-            length_p = model.discount if variant == "terminal" or delta is None else delta
-            mean_length = 1.0 / (1.0 - length_p)
-        iterations = saem_iterations_for(budget, m, mean_length)
-        res = saem_mod.run_saem(
+        table = saem_curve(
             model,
-            m,
-            iterations,
-            seed,
-            schedule=hp.get("schedule", saem_mod.DEFAULT_SCHEDULE),
-            delta=delta if variant == "infinite" else None,
+            m=int(hp["m"]),
+            budget=budget,
+            seed=seed,
+            delta=delta,
+            steps=steps,
+            schedule=hp.get("schedule"),
             variant=variant,
             horizon=horizon,
-            keep_policies=variant == "finite",
+            objective_steps=objective_steps,
         )
-        table = res.table
-        if variant == "finite":
-            # run_saem reports the finite variant's own objective (the H-step sum, eq. 32);
-            # the comparison across H and with V* needs the problem's discounted value.
-            value_of = make_value_function(model)
-            table["value_horizon"] = table["value"]
-            table["value"] = [value_of(p) for p in res.policies]
-        keep = (table.env_steps <= budget).to_numpy()
-        table = table[keep].copy()
-        table["value_behaviour"] = table["value"]
     else:
-        table = run_baseline(model, algo, seed=seed, max_env_steps=int(budget), delta=delta, **hp).table
+        # The baselines' log checkpoints (10 per decade, what the figures read) and the
+        # configured steps; two exact evaluations each (learned and behaviour policy).
+        extra = [int(x) for x in extra_steps if 0 < int(x) <= budget]
+        checkpoints = np.union1d(log_checkpoints(int(budget)), np.asarray(extra, dtype=np.int64))
+        table = run_baseline(
+            model, algo, seed=seed, max_env_steps=int(budget), delta=delta, checkpoints=checkpoints, **hp
+        ).table
     table["seed"] = int(seed)
     extra = ["value_horizon"] if "value_horizon" in table else []
     return table[CURVE_COLUMNS + extra].reset_index(drop=True)
@@ -136,7 +242,10 @@ def tune(
     rows = []
     for order, hp in enumerate(grid_points(grid)):
         runs = pd.concat(
-            [run_algo(model, algo, seed=s, budget=budget, delta=delta, hp=hp) for s in seeds],
+            [
+                run_algo(model, algo, seed=s, budget=budget, delta=delta, hp=hp, extra_steps=score_steps)
+                for s in seeds
+            ],
             ignore_index=True,
         )
         vals = values_on_grid(runs, score_steps)

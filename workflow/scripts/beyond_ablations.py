@@ -28,11 +28,21 @@ from saem_repro.io import atomic_path, write_csv
 from saem_repro.learners import saem as saem_mod
 
 
-def _saem_runs(model, seeds, budget, m, delta, variant="infinite", horizon=None, **labels):
+def _saem_runs(model, seeds, budget, m, delta, report, variant="infinite", horizon=None, **labels):
+    """SAEM on every seed, evaluated where the summaries read it (report steps exactly)."""
     frames = []
     for s in seeds:
         c = beyond.run_algo(
-            model, "saem", seed=s, budget=budget, delta=delta, hp={"m": m}, variant=variant, horizon=horizon
+            model,
+            "saem",
+            seed=s,
+            budget=budget,
+            delta=delta,
+            hp={"m": m},
+            variant=variant,
+            horizon=horizon,
+            extra_steps=report,
+            objective_steps=report,
         )
         for k, v in labels.items():
             c.insert(0, k, v)
@@ -58,25 +68,37 @@ def main(argv=None) -> int:
         print(f"beyond_ablations: {exc}", file=sys.stderr)
         return 2
     budget = int(abl["budget"])
+    report = [int(x) for x in cfg["report_steps"]]
     footnote = None
     if args.what == "terminal":
         runs = pd.concat(
             [
-                _saem_runs(model, seeds, budget, m, delta, variant=v, variant_name=v)
+                _saem_runs(model, seeds, budget, m, delta, report, variant=v, variant_name=v)
                 for v in ("infinite", "terminal")
             ],
             ignore_index=True,
         )
     elif args.what == "delta":
         runs = pd.concat(
-            [_saem_runs(model, seeds, budget, m, float(d), delta_value=float(d)) for d in abl["deltas"]],
+            [
+                _saem_runs(model, seeds, budget, m, float(d), report, delta_value=float(d))
+                for d in abl["deltas"]
+            ],
             ignore_index=True,
         )
     elif args.what == "horizon":
         runs = pd.concat(
             [
                 _saem_runs(
-                    model, seeds, budget, m, None, variant="finite", horizon=int(h), horizon_value=int(h)
+                    model,
+                    seeds,
+                    budget,
+                    m,
+                    None,
+                    report,
+                    variant="finite",
+                    horizon=int(h),
+                    horizon_value=int(h),
                 )
                 for h in abl["horizons"]
             ],

@@ -49,7 +49,15 @@ def main(argv=None) -> int:
     tuned.insert(0, "env", args.env)
     t1 = time.perf_counter()
     curves = [
-        beyond.run_algo(model, args.algo, seed=s, budget=int(cfg["budget"]), delta=delta, hp=hp)
+        beyond.run_algo(
+            model,
+            args.algo,
+            seed=s,
+            budget=int(cfg["budget"]),
+            delta=delta,
+            hp=hp,
+            extra_steps=[int(x) for x in cfg["report_steps"]],
+        )
         for s in seeds
     ]
     import pandas as pd
