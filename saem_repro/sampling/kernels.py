@@ -187,7 +187,7 @@ def _seed(key, i):
     )
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, inline="always")
 def _next(s0, s1, s2, s3):
     """One xoshiro256** step: ``(word, s0, s1, s2, s3)``."""
     x = s1 * np.uint64(5)
@@ -353,7 +353,7 @@ def pack_table(indptr, probs, outcomes, width, entries, base):
     return over
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, inline="always")
 def _draw(entries, row_start, width, w):
     """The outcome of the packed row at ``row_start`` (narrow width ``width``) for word ``w``."""
     hi = w >> _U32
@@ -507,16 +507,19 @@ def _first_input(me, pe, geo, s, r0, r1, r2, r3):
 
 
 @njit(cache=True, _nrt=False, inline="always")
-def _step(me, rw, pe, geo, ratio, lane, xu_buf, w_buf):
-    """Advance one lane by one env step (no-op for a finished or idle lane).
+def _step(me, rw, pe, geo, ratio, lane, xu_buf, w_buf, checked):
+    """Advance one lane by one env step.
 
     ``lane = (j, t, T, s, x, a, bpow, base, r0, r1, r2, r3)``: block-local trajectory
     index ``j`` (``-1`` idle), step ``t`` of ``0..T``, state ``s_t``, input ``x_t``,
     action ``u_t``, weight factor ``b(t)`` (up to the constant), buffer base, RNG state.
     Step ``t`` records ``(x_t << shift) | u_t`` and ``b(t) r_t`` at ``base + t``.
+    With ``checked`` a finished or idle lane is left alone and the last step draws no
+    next input; without it (a constant ``False`` at the call site, folded away after
+    inlining) the caller guarantees ``t < T``.
     """
     j, t, T, s, x, a, bpow, base, r0, r1, r2, r3 = lane
-    if t > T:
+    if checked and t > T:
         return lane
     n_states = geo[0]
     w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
@@ -525,7 +528,7 @@ def _step(me, rw, pe, geo, ratio, lane, xu_buf, w_buf):
     pos = base + np.uint64(t)
     xu_buf[pos] = np.int32((x << geo[10]) | a)
     w_buf[pos] = bpow * rw[row * n_states + s2]
-    if t < T:
+    if not checked or t < T:
         # The next (input, action) given s_{t+1} = s2: the policy kind's step (see "How a
         # policy representation plugs in"). Written out here, not called: a call per step
         # costs more than the step's own arithmetic.
@@ -643,12 +646,21 @@ def _lanes(me, rw, pe, geo, code, ratio, lens, states, lo, cap, offsets, accumul
         )
         if l0[0] < 0 and l1[0] < 0 and l2[0] < 0 and l3[0] < 0:
             break
-        # Lock-step until some lane finishes: four independent dependency chains.
+        # Lock-step until some lane finishes: four independent dependency chains. With
+        # all four lanes busy, the first k = min(T - t) steps need neither the finished
+        # test nor the last-step test (same draws, same order: ~8 % per step).
+        if l0[0] >= 0 and l1[0] >= 0 and l2[0] >= 0 and l3[0] >= 0:
+            k = min(min(l0[2] - l0[1], l1[2] - l1[1]), min(l2[2] - l2[1], l3[2] - l3[1]))
+            for _ in range(k):
+                l0 = _step(me, rw, pe, geo, ratio, l0, xu, wb, False)
+                l1 = _step(me, rw, pe, geo, ratio, l1, xu, wb, False)
+                l2 = _step(me, rw, pe, geo, ratio, l2, xu, wb, False)
+                l3 = _step(me, rw, pe, geo, ratio, l3, xu, wb, False)
         while True:
-            l0 = _step(me, rw, pe, geo, ratio, l0, xu, wb)
-            l1 = _step(me, rw, pe, geo, ratio, l1, xu, wb)
-            l2 = _step(me, rw, pe, geo, ratio, l2, xu, wb)
-            l3 = _step(me, rw, pe, geo, ratio, l3, xu, wb)
+            l0 = _step(me, rw, pe, geo, ratio, l0, xu, wb, True)
+            l1 = _step(me, rw, pe, geo, ratio, l1, xu, wb, True)
+            l2 = _step(me, rw, pe, geo, ratio, l2, xu, wb, True)
+            l3 = _step(me, rw, pe, geo, ratio, l3, xu, wb, True)
             if l0[1] > l0[2] or l1[1] > l1[2] or l2[1] > l2[2] or l3[1] > l3[2]:
                 break
 
