@@ -47,7 +47,8 @@ Method codes and the hyper-parameter vector ``hp`` (float64, length 6):
   ``e(x, .) = 0, e(x, u) = 1`` (replacing), ``Q += alpha d e``, ``e *= gamma lam``; ``u'`` is
   drawn from the behaviour at ``x'`` before the update. At the truncation no ``u'`` is
   drawn: the target uses the behaviour expectation ``sum_v p(v|x') Q(x', v)``. Traces
-  start at zero in every episode.
+  start at zero in every episode. (Replacing traces keep at most one non-zero trace per
+  input, so the update visits at most ``X`` entries.)
 * ``REINFORCE`` (softmax policy ``pi(u|x) ∝ exp(theta(x, u))`` with a per-input baseline):
   ``hp = (1, 1, alpha, -, beta, -)``; after each episode, with ``theta`` and ``b`` as they
   were during it, ``theta += alpha sum_t rho^t (G_t - b(x_t)) (e_{u_t} - pi(.|x_t))``
@@ -179,6 +180,19 @@ def run_episodes(
     buf_u = np.empty(cap, dtype=np.int64)
     buf_r = np.empty(cap)
     grad = np.zeros(n_inputs_actions) if method == REINFORCE else np.zeros(0)
+    # MC and REINFORCE update after the episode: Q (theta) is fixed during it, so the
+    # behaviour rows are computed once per episode (the operations of a per-step
+    # computation, hence the same numbers).
+    per_episode = method == MC or method == REINFORCE
+    policy = np.zeros(n_inputs_actions) if per_episode else np.zeros(0)
+    # Sarsa: replacing traces leave at most one non-zero trace per input x, at
+    # (x, trace_action[x]); `traced` lists those inputs (in order of first use this episode),
+    # so the trace update visits at most X entries instead of X * A. Each entry is updated
+    # on its own, so the result is the dense loop's, bit for bit.
+    n_inputs = n_inputs_actions // n_actions
+    traced = np.empty(n_inputs if method == SARSA else 0, dtype=np.int64)
+    trace_action = np.full(n_inputs if method == SARSA else 0, -1, dtype=np.int64)
+    n_traced = 0
     a = 0
     i = first_episode
     while i < stop_episode:
@@ -202,12 +216,22 @@ def run_episodes(
         if method == SARSA:
             for j in range(n_inputs_actions):
                 aux[j] = 0.0
+            for k in range(n_traced):
+                trace_action[traced[k]] = -1
+            n_traced = 0
             behaviour_row(KIND_EPSILON, param, q, x, n_actions, p)
             w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
             u = _to_unit(w)
             a = draw_action(p, n_actions, u)
+        if per_episode:
+            for y in range(n_inputs_actions // n_actions):
+                behaviour_row(kind, param, q, y, n_actions, policy[y * n_actions : (y + 1) * n_actions])
         for t in range(T + 1):
-            if method != SARSA:
+            if per_episode:
+                w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                u = _to_unit(w)
+                a = draw_action(policy[x * n_actions : (x + 1) * n_actions], n_actions, u)
+            elif method != SARSA:
                 behaviour_row(kind, param, q, x, n_actions, p)
                 w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
                 u = _to_unit(w)
@@ -249,8 +273,13 @@ def run_episodes(
                 for v in range(n_actions):
                     aux[base + v] = 0.0
                 aux[xa] = 1.0
+                if trace_action[x] < 0:
+                    traced[n_traced] = x
+                    n_traced += 1
+                trace_action[x] = a
                 decay = gamma * lam
-                for j in range(n_inputs_actions):
+                for k in range(n_traced):
+                    j = traced[k] * n_actions + trace_action[traced[k]]
                     if aux[j] != 0.0:
                         q[j] += alpha * d * aux[j]
                         aux[j] *= decay
@@ -280,11 +309,10 @@ def run_episodes(
             for t in range(T, -1, -1):
                 g = buf_r[t] + rho * g
                 x_t = buf_x[t]
-                behaviour_row(KIND_SOFTMAX, 1.0, q, x_t, n_actions, p)
-                coef = rho**t * (g - aux[x_t])
+                coef = (rho**t if rho != 1.0 else 1.0) * (g - aux[x_t])
                 base = x_t * n_actions
                 for v in range(n_actions):
-                    grad[base + v] -= coef * p[v]
+                    grad[base + v] -= coef * policy[base + v]
                 grad[base + buf_u[t]] += coef
             g = 0.0
             for t in range(T, -1, -1):
