@@ -95,6 +95,8 @@ rule beyond_report:
         figures=expand(f"{FIGDIR}/beyond/{{f}}.{{ext}}", f=BEYOND_FIGURES, ext=("pdf", "png")),
     log:
         f"{LOGS}/beyond/report.log",
+    benchmark:
+        f"{LOGS}/benchmarks/beyond/report.tsv"
     params:
         cfg=BEYOND_JSON,
         results=lambda w, output: output.md.removesuffix(".md"),
