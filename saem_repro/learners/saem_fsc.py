@@ -48,6 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from saem_repro.errors import check_int, check_real
 from saem_repro.evaluation.exact import FiniteHorizonEvaluator, make_value_function
 from saem_repro.evaluation.fsc import FscEvaluator
 from saem_repro.learners.base import FunctionLearner, LearningResult
@@ -72,6 +73,8 @@ __all__ = [
     "initial_controller",
     "normalise_rows",
     "SaemFscResult",
+    "candidate_key",
+    "selection_key",
     "run_saem_fsc",
 ]
 
@@ -98,15 +101,18 @@ def parse_init(spec: str) -> tuple[str, float]:
     return kind, c
 
 
-def initial_controller(model: TabularModel, n_nodes: int, init: str, seed: int) -> FiniteStateController:
-    """The starting controller for ``init`` (module docstring)."""
+def initial_controller(
+    model: TabularModel, n_nodes: int, init: str, seed: int, restart: int = 0
+) -> FiniteStateController:
+    """The starting controller for ``init`` (module docstring); ``restart = j >= 1`` draws
+    from its own stream ``[seed, 0xF5C, N, j]``."""
     kind, c = parse_init(init)
     O, A = model.n_policy_inputs, model.n_actions
     if kind == "split":
         n_nodes = 1  # grown by split_nodes during the run
     if kind in ("uniform", "split") or n_nodes == 1 and kind == "dirichlet":
         return FiniteStateController.uniform(n_nodes, O, A)
-    rng = np.random.default_rng([int(seed), 0xF5C, int(n_nodes)])
+    rng = np.random.default_rng([int(seed), 0xF5C, int(n_nodes)] + ([int(restart)] if restart else []))
     rand = FiniteStateController.dirichlet(rng, n_nodes, O, A, c)
     if kind == "dirichlet-all":
         return rand
@@ -184,6 +190,56 @@ class SaemFscResult:
     q: tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
+def candidate_key(seed: int, iteration: int, restart: int) -> int:
+    """The sampling key of iteration ``iteration`` of restart ``restart``: restart 0 is the
+    plain run (:func:`~saem_repro.sampling.sampler.iteration_key`), restart ``j >= 1`` the
+    :class:`numpy.random.SeedSequence` spawn key ``(iteration, j)`` (a disjoint stream)."""
+    if restart == 0:
+        return iteration_key(seed, iteration)
+    ss = np.random.SeedSequence(entropy=int(seed), spawn_key=(int(iteration), int(restart)))
+    return int(ss.generate_state(1, dtype=np.uint64)[0])
+
+
+def selection_key(seed: int, restart: int) -> int:
+    """The key of the trajectories that score restart ``restart`` (spawn key ``(0, j, 1)``;
+    iteration keys never use iteration 0)."""
+    ss = np.random.SeedSequence(entropy=int(seed), spawn_key=(0, int(restart), 1))
+    return int(ss.generate_state(1, dtype=np.uint64)[0])
+
+
+class _Path:
+    """One SAEM-FSC trajectory of iterates (one restart): controller, ``Q`` tables, steps,
+    and the controllers of its checkpoints (evaluated exactly only if the path is kept)."""
+
+    def __init__(self, fsc, q0, n_nodes, seed, restart, splits, conc):
+        self.fsc = fsc
+        self.q = tuple(np.full_like(t, q0) for t in (fsc.action, fsc.node, fsc.initial))
+        self.restart = restart
+        self.env_steps = 0
+        self.splits, self.conc = splits, conc
+        tag = [int(seed), 0x5B1, n_nodes] + ([restart] if restart else [])
+        self.split_rng = np.random.default_rng(tag)
+        self.checkpoints = []
+
+    def step(self, sampler, m, seed, k, alpha, prior):
+        stat = sampler.fsc_statistic(self.fsc, m, candidate_key(seed, k, self.restart))
+        q = tuple(
+            saem_update_q(qq, s, alpha) for qq, s in zip(self.q, (stat.action, stat.node, stat.initial))
+        )
+        prev = self.fsc
+        # MAP M-step under a symmetric Dirichlet(1 + prior) on every row (prior = 0: eq. 40).
+        laws = (q[0], q[1], q[2]) if prior == 0 else (q[0] + prior, q[1] + prior, q[2] + prior)
+        self.fsc = FiniteStateController(
+            normalise_rows(laws[0], prev.action),
+            normalise_rows(laws[1], prev.node),
+            normalise_rows(laws[2], prev.initial),
+        )
+        self.q = q
+        if k in self.splits:
+            self.fsc, self.q = split_nodes(self.fsc, self.q, self.splits[k], self.split_rng, self.conc)
+        self.env_steps += stat.env_steps
+
+
 def run_saem_fsc(
     model: TabularModel,
     n_nodes: int,
@@ -197,6 +253,11 @@ def run_saem_fsc(
     variant: str = "infinite",
     horizon: int | None = None,
     q0: float = 0.0,
+    prior: float = 0.0,
+    prior_until: int | None = None,
+    restarts: int = 1,
+    select_at: int | None = None,
+    select_m: int | None = None,
     eval_every: int = 1,
     env_name: str | None = None,
     progress: Callable[[int], None] | None = None,
@@ -209,14 +270,35 @@ def run_saem_fsc(
     part of the algorithm, and at large ``N`` costs more than a small-``m`` iteration).
     Values are discounted values (eq. 1); the finite variant's own objective (eq. 32) is
     evaluated for ``N = 1`` only, so ``variant="finite"`` with ``N > 1`` is refused.
+
+    ``prior > 0`` makes the M-step the MAP estimate under a symmetric Dirichlet(``1 + prior``)
+    on every row of every law: ``pi ∝ Q + prior`` (and ``eta``, ``iota`` likewise), a floor
+    that keeps every entry positive (``q0`` instead sets ``Q_0``, which decays).
+    ``prior_until = K`` anneals it linearly, ``prior * (1 - (k - 1) / K)``, to 0 at ``k = K + 1``.
+
+    ``restarts = R > 1``: ``R`` independent runs (restart ``j`` starts from its own initial
+    controller, :func:`initial_controller` with ``restart=j``, and samples from
+    :func:`candidate_key`) run to iteration ``select_at`` (default ``iterations // 4``); each
+    is then scored by :meth:`~saem_repro.sampling.fsc_sampler.FscSampler.sampled_return` on
+    ``select_m`` (default ``m``) fresh trajectories -- a model-free Monte-Carlo estimate from
+    sampled rewards only -- and only the best-scoring one continues. The table follows the
+    kept run; its ``env_steps`` count every restart's samples and the scoring trajectories.
     """
     if isinstance(n_nodes, bool) or not isinstance(n_nodes, (int, np.integer)) or n_nodes <= 0:
         raise ControllerError(f"n_nodes: expected a positive integer, got {n_nodes!r}")
     iterations, eval_every, q0, steps = check_run_options(iterations, eval_every, q0, schedule)
+    prior = check_real("prior", prior, low=0.0)
+    restarts = check_int("restarts", restarts, low=1)
+    if select_at is None:
+        select_at = max(1, iterations // 4)
+    select_at = check_int("select_at", select_at, low=1)
+    select_m = check_int("select_m", m if select_m is None else select_m, low=2)
     n_nodes = int(n_nodes)
     sampler = FscSampler(model, variant=variant, delta=delta, horizon=horizon)
     if sampler.variant == "finite" and (n_nodes > 1 or parse_init(init)[0] == "split"):
         raise ValueError("variant 'finite': the FSC evaluator computes discounted values; use N = 1")
+    if restarts > 1 and sampler.variant != "infinite":
+        raise ValueError("restarts: the sampled score needs the infinite variant")
     if sampler.variant == "finite":
         memoryless = FiniteHorizonEvaluator(model, sampler.horizon).value
 
@@ -230,11 +312,12 @@ def run_saem_fsc(
     else:
         value_of = FscEvaluator(model, n_nodes).value
 
-    fsc = initial_controller(model, n_nodes, init, seed)
-    q = tuple(np.full_like(t, q0) for t in (fsc.action, fsc.node, fsc.initial))
     kind, conc = parse_init(init)
     splits = split_schedule(n_nodes, iterations) if kind == "split" else {}
-    split_rng = np.random.default_rng([int(seed), 0x5B1, n_nodes])
+    paths = [
+        _Path(initial_controller(model, n_nodes, init, seed, restart=j), q0, n_nodes, seed, j, splits, conc)
+        for j in range(restarts)
+    ]
     evaluators = {n_nodes: value_of}
 
     def current_value(f):
@@ -246,39 +329,45 @@ def run_saem_fsc(
                 evaluators[f.n_nodes] = FscEvaluator(model, f.n_nodes).value
         return evaluators[f.n_nodes](f)
 
-    rows = []
-    env_steps = 0
+    spent = 0  # env steps of dropped restarts and of the scoring trajectories
     learn_time = 0.0
 
     def record(k: int, alpha: float) -> None:
         if k % eval_every == 0 or k == iterations:
-            rows.append((k, current_value(fsc), env_steps, learn_time, alpha, fsc.n_nodes))
+            total = spent + sum(p.env_steps for p in paths)
+            for p in paths:
+                p.checkpoints.append((k, p.fsc, total, learn_time, alpha, p.fsc.n_nodes))
 
     record(0, np.nan)
     for k in range(1, iterations + 1):
         t0 = time.perf_counter()
-        stat = sampler.fsc_statistic(fsc, m, iteration_key(seed, k))
         alpha = steps(k)
-        q = tuple(saem_update_q(qq, s, alpha) for qq, s in zip(q, (stat.action, stat.node, stat.initial)))
-        fsc = FiniteStateController(
-            normalise_rows(q[0], fsc.action),
-            normalise_rows(q[1], fsc.node),
-            normalise_rows(q[2], fsc.initial),
-        )
-        if k in splits:
-            fsc, q = split_nodes(fsc, q, splits[k], split_rng, conc)
+        prior_k = prior if prior_until is None else prior * max(0.0, 1.0 - (k - 1) / prior_until)
+        for p in paths:
+            p.step(sampler, m, seed, k, alpha, prior_k)
+        if len(paths) > 1 and k == select_at:
+            scores = [sampler.sampled_return(p.fsc, select_m, selection_key(seed, p.restart)) for p in paths]
+            best = int(np.argmax([s.mean for s in scores]))
+            spent += sum(s.env_steps for s in scores) + sum(
+                p.env_steps for j, p in enumerate(paths) if j != best
+            )
+            paths = [paths[best]]
         learn_time += time.perf_counter() - t0
-        env_steps += stat.env_steps
         record(k, alpha)
         if progress is not None:
             progress(k)
 
+    kept = paths[0]
+    rows = [(k, current_value(f), e, t, a, nn) for k, f, e, t, a, nn in kept.checkpoints]
     cols = ["iteration", "value", "env_steps", "wall_time_s", "alpha", "active_nodes"]
     table = pd.DataFrame(rows, columns=cols)
     table = table.astype({"iteration": "int64", "env_steps": "int64", "active_nodes": "int64"})
     params = run_parameters(model, sampler, env_name, m, seed, steps.spec, q0, iterations)
-    prepend_columns(table, {**params, "n_nodes": n_nodes, "init": str(init)})
-    return SaemFscResult(table=table, controller=fsc, q=q)
+    extra = {"n_nodes": n_nodes, "init": str(init)}
+    if prior > 0 or restarts > 1:
+        extra.update(prior=float(prior), restarts=restarts, restart_kept=kept.restart)
+    prepend_columns(table, {**params, **extra})
+    return SaemFscResult(table=table, controller=kept.fsc, q=kept.q)
 
 
 def _run(
@@ -294,5 +383,20 @@ LEARNER = FunctionLearner(
     name="saem-fsc",
     description="SAEM for N-node finite-state controllers (footnote 2)",
     fn=_run,
-    options=("nodes", "init", "schedule", "delta", "variant", "horizon", "q0", "env_name", "eval_every"),
+    options=(
+        "nodes",
+        "init",
+        "schedule",
+        "delta",
+        "variant",
+        "horizon",
+        "q0",
+        "prior",
+        "prior_until",
+        "restarts",
+        "select_at",
+        "select_m",
+        "env_name",
+        "eval_every",
+    ),
 )

@@ -29,6 +29,15 @@ class FscStatistic:
     n_trajectories: int
 
 
+class SampledReturn(NamedTuple):
+    """A Monte-Carlo value estimate: ``mean`` and standard error ``se`` of the per-trajectory
+    returns, and the ``env_steps`` spent on it."""
+
+    mean: float
+    se: float
+    env_steps: int
+
+
 class FscTrajectory(NamedTuple):
     """One sampled trajectory: nodes ``n_t``, inputs ``o_t``, actions ``u_t``, rewards ``r_t``."""
 
@@ -103,3 +112,28 @@ class FscSampler(SaemSampler):
             FscTrajectory(nodes[a:b], inputs[a:b], actions[a:b], r[a:b])
             for a, b in zip(offsets[:-1], offsets[1:])
         ]
+
+    def sampled_return(self, fsc, m: int, key: int) -> SampledReturn:
+        """Model-free estimate of the controller's discounted value from ``m`` fresh trajectories.
+
+        Uses only sampled rewards (no model tables beyond the simulator): with
+        ``T ~ Geom(delta)``, ``P(T >= t) = delta^t``, so the return
+        ``R = sum_{t <= T} (gamma / delta)^t r_t`` has ``E[R] = V`` (the infinite variant only;
+        tested against the exact evaluator). The trajectories are those of
+        :meth:`sample_fsc_trajectories` for the same arguments.
+        """
+        if self.variant != "infinite":
+            raise ValueError(f"sampled_return: the infinite variant only, not {self.variant!r}")
+        N, pol = self._controller_tables(fsc)
+        m = _positive_int("m", m)
+        k = self._key(key)
+        lengths = kernels.lengths(k, m, self.variant_params)
+        offsets = np.zeros(m + 1, dtype=np.int64)
+        np.cumsum(lengths + 1, out=offsets[1:])
+        _pi, _eta, r, _first = fsc_kernels.fsc_trajectories(
+            self.model_tables, pol, self._raw_params, k, m, offsets
+        )
+        t = np.arange(r.size) - np.repeat(offsets[:-1], lengths + 1)
+        returns = np.add.reduceat(self._ratio**t * r, offsets[:-1])
+        se = float(returns.std(ddof=1) / np.sqrt(m)) if m > 1 else float("nan")
+        return SampledReturn(float(returns.mean()), se, int(r.size))
