@@ -7,6 +7,10 @@ properties:
   schedule: {type: [string, "null"]}
   delta: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
   init: {type: string}
+  prior: {type: number, minimum: 0}
+  prior_until: {type: [number, "null"], exclusiveMinimum: 0, maximum: 1}
+  restarts: {type: integer, minimum: 1}
+  select_at: {type: number, exclusiveMinimum: 0, maximum: 1}
   seeds: {type: integer, minimum: 1}
   checkpoints: {type: integer, minimum: 1, default: 25}
   envs:
@@ -45,11 +49,22 @@ properties:
     items:
       type: object
       additionalProperties: false
-      required: [env, nodes, m, iterations, seeds, inits]
+      required: [env, nodes, m, iterations, seeds, variants]
       properties:
         env: {type: string}
         nodes: {type: array, minItems: 1, items: {type: integer, minimum: 1}}
         m: {type: integer, minimum: 1}
         iterations: {type: integer, minimum: 1}
         seeds: {type: integer, minimum: 1}
-        inits: {type: array, minItems: 1, items: {type: string}}
+        variants:  # each overrides some of the main grid's learner settings
+          type: array
+          minItems: 1
+          items:
+            type: object
+            additionalProperties: false
+            properties:
+              init: {type: string}
+              prior: {type: number, minimum: 0}
+              prior_until: {type: [number, "null"], exclusiveMinimum: 0, maximum: 1}
+              restarts: {type: integer, minimum: 1}
+              select_at: {type: number, exclusiveMinimum: 0, maximum: 1}

@@ -14,4 +14,5 @@ gradient:
   steps: 20
   lr: 0.1
 extra:
-  - {env: hallway, nodes: [2], m: 50, iterations: 6, seeds: 1, inits: ["uniform", "split:1"]}
+  - {env: hallway, nodes: [2], m: 50, iterations: 6, seeds: 1,
+     variants: [{init: "uniform"}, {init: "split:1"}, {prior: 1.0e-5, prior_until: 0.5}, {restarts: 2}]}

@@ -68,3 +68,24 @@ def test_command_line_writes_outputs_and_rejects_bad_arguments(tmp_path, capsys,
         assert err and "\n" not in err
     assert main(["runs", "--env", "hallway", "--nodes", "0"]) == 2
     assert not (tmp_path / "x.parquet").exists()
+
+
+def test_fsc_target_dry_run_passes_each_cells_settings(tmp_path):
+    """``snakemake -n fsc`` on the quick FSC config: one runs job per cell, and an extra
+    variant's prior / restarts reach its command line (the main grid's do not change)."""
+    import os
+
+    from workflow_helpers import copy_workflow, snakemake
+
+    work = copy_workflow(tmp_path / "wf")
+    env = dict(os.environ, SAEM_REPRO_FSC_CONFIG="config/fsc_quick.yaml")
+    out = snakemake(work, "-n", "-p", "--cores", "1", "fsc", env=env, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    text = out.stdout + out.stderr
+    cmds = [line for line in text.splitlines() if "fsc_experiment runs" in line]
+    assert len(cmds) == 8  # 2 N x 2 m main cells, 4 extra variants
+    prior = [c for c in cmds if "--prior 1e-05 --prior-until 0.5" in c]
+    restarts = [c for c in cmds if "--restarts 2 " in c]
+    assert len(prior) == 1 and "dirichlet_1-p1e-05u0.5" in prior[0]
+    assert len(restarts) == 1 and "dirichlet_1-r2s0.25" in restarts[0]
+    assert sum("--prior 0.0 --prior-until - --restarts 1 " in c for c in cmds) == 6

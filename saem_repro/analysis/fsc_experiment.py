@@ -62,10 +62,17 @@ def run_cell(
     delta: float,
     init: str,
     checkpoints: int = 25,
+    prior: float = 0.0,
+    prior_until: float | None = None,
+    restarts: int = 1,
+    select_at: float = 0.25,
 ) -> pd.DataFrame:
     """SAEM-FSC runs for every seed; only the evaluated iterations (about ``checkpoints``
     per run, and the last) are kept. Columns of
-    :class:`saem_repro.learners.saem_fsc.SaemFscResult` tables (``env`` = ``label``)."""
+    :class:`saem_repro.learners.saem_fsc.SaemFscResult` tables (``env`` = ``label``).
+
+    ``prior_until`` and ``select_at`` are fractions of ``iterations`` (the same shape of run
+    for every ``m``); ``prior``, ``restarts`` as in :func:`~saem_repro.learners.saem_fsc.run_saem_fsc`."""
     from saem_repro.learners.saem_fsc import run_saem_fsc
 
     model = _model(env)
@@ -83,8 +90,16 @@ def run_cell(
             init=init,
             env_name=label,
             eval_every=every,
+            prior=prior,
+            prior_until=None if prior_until is None else max(1, round(prior_until * iterations)),
+            restarts=restarts,
+            select_at=max(1, round(select_at * iterations)),
         )
         t = res.table.copy()
+        for col, val in (("prior", prior), ("restarts", restarts), ("restart_kept", 0)):
+            if col not in t:
+                t[col] = val
+        t["prior_until"] = np.nan if prior_until is None else float(prior_until)
         # How deterministic the final laws are: what freezes pi ∝ Q (paper_notes.md).
         c = res.controller
         t["pi_rows_deterministic"] = float(np.mean(c.action.max(axis=-1) > 0.99))
@@ -118,7 +133,11 @@ def summarise(runs: pd.DataFrame, gradient: pd.DataFrame) -> pd.DataFrame:
     """One row per ``(env, init, n_nodes, m)``: final value over seeds (mean, std, min,
     median, max, n), env steps, the best run (seed), the best value at any checkpoint, and
     the exact-gradient reference for the same ``N`` (best and median over restarts)."""
-    keys = ["env", "init", "n_nodes", "m", "iterations"] + [k for k in ("schedule", "delta") if k in runs]
+    keys = ["env", "init", "n_nodes", "m", "iterations"]
+    keys += [k for k in ("schedule", "delta", "prior", "prior_until", "restarts") if k in runs]
+    runs = runs.copy()
+    if "prior_until" in runs:  # NaN (no annealing) as a group key
+        runs["prior_until"] = runs["prior_until"].fillna(-1.0)
     last = runs.sort_values("iteration").groupby(keys + ["seed"]).tail(1)
     best_any = runs.groupby(keys)["value"].max().rename("best_checkpoint")
     g = last.groupby(keys)
@@ -144,6 +163,12 @@ def summarise(runs: pd.DataFrame, gradient: pd.DataFrame) -> pd.DataFrame:
     table = table.join(best_any)
     ref = gradient.groupby(["env", "n_nodes"])["value"].agg(gradient_best="max", gradient_median="median")
     table = table.reset_index().merge(ref.reset_index(), on=["env", "n_nodes"], how="left")
+    # 95 % interval of the mean final value (Student t, n - 1 degrees of freedom).
+    from scipy import stats
+
+    n = table["n_runs"].to_numpy()
+    half = stats.t.ppf(0.975, np.maximum(n - 1, 1)) * table["final_std"].to_numpy() / np.sqrt(n)
+    table.insert(table.columns.get_loc("final_std") + 1, "final_mean_ci95", np.where(n > 1, half, np.nan))
     return table
 
 
@@ -156,8 +181,11 @@ def markdown(table: pd.DataFrame, gradient: pd.DataFrame) -> str:
         "m",
         "iterations",
         "n_runs",
+        "prior",
+        "prior_until",
+        "restarts",
         "final_mean",
-        "final_std",
+        "final_mean_ci95",
         "final_min",
         "final_max",
         "best_seed",
@@ -166,14 +194,20 @@ def markdown(table: pd.DataFrame, gradient: pd.DataFrame) -> str:
         "gradient_best",
     ]
     cols = [c for c in cols if c in table]
+    shown = table[cols].copy()
+    if "prior" in shown:  # pseudo-counts are small: not in the .3f of the other columns
+        shown["prior"] = [f"{p:g}" for p in shown["prior"]]
+    if "prior_until" in shown:
+        shown["prior_until"] = [f"{u:g}" if u > 0 else "-" for u in shown["prior_until"]]
     lines = [
         "# Finite-state controllers: SAEM (model-free) vs exact-gradient ascent (model-based)",
         "",
-        "Final exact value of SAEM-FSC over seeds (schedule and delta in results/fsc.csv), the share of "
+        "Final exact value of SAEM-FSC over seeds (schedule and delta in results/fsc.csv) with the 95 % "
+        "interval of the mean (t), the share of "
         "action / node-transition rows of the final controllers with one entry above 0.99, and the best "
         "of the exact-gradient restarts for the same N.",
         "",
-        table[cols].to_markdown(index=False, floatfmt=".3f"),
+        shown.to_markdown(index=False, floatfmt=".3f"),
         "",
         "## Exact-gradient restarts",
         "",
@@ -181,6 +215,15 @@ def markdown(table: pd.DataFrame, gradient: pd.DataFrame) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _select(runs: pd.DataFrame, **values) -> pd.DataFrame:
+    """The rows whose columns equal the given values (``None``: any; a missing column: any)."""
+    keep = np.ones(len(runs), dtype=bool)
+    for col, val in values.items():
+        if val is not None and col in runs:
+            keep &= (runs[col] == val).to_numpy()
+    return runs[keep]
 
 
 def plot_fsc(
@@ -266,6 +309,18 @@ def _pos(text: str) -> int:
     return v
 
 
+def _fraction_or_none(text: str) -> float | None:
+    if text == "-":
+        return None
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a fraction or -") from None
+    if not 0 < v <= 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a fraction in (0, 1]")
+    return v
+
+
 def _required(parser: argparse.ArgumentParser, *options) -> None:
     """Add required options, each a flag (a string) or a ``(flag, type)`` pair."""
     for option in options:
@@ -280,6 +335,12 @@ def main(argv: list[str] | None = None) -> int:
     _required(r, "--env", "--label", ("--nodes", _pos), ("--m", _pos), ("--seeds", _seeds))
     _required(r, ("--iterations", _pos), "--schedule", ("--delta", float), "--init")
     r.add_argument("--checkpoints", type=_pos, default=25)
+    r.add_argument("--prior", type=float, default=0.0)
+    r.add_argument(
+        "--prior-until", type=_fraction_or_none, default=None, help="fraction of --iterations, or -"
+    )
+    r.add_argument("--restarts", type=_pos, default=1)
+    r.add_argument("--select-at", type=float, default=0.25, help="fraction of --iterations")
     _required(r, "--out")
     g = sub.add_parser("gradient")
     _required(g, "--env", "--label", ("--nodes", _pos), ("--restarts", _pos), ("--steps", _pos))
@@ -291,6 +352,8 @@ def main(argv: list[str] | None = None) -> int:
     rep.add_argument("--md", required=True)
     rep.add_argument("--figure", required=True, help="figure stem (writes .png and .pdf per env)")
     rep.add_argument("--init", default=None, help="init drawn in the figure (default: all)")
+    rep.add_argument("--prior", type=float, default=None, help="prior drawn in the figure (default: all)")
+    rep.add_argument("--restarts", type=int, default=None, help="restarts drawn in the figure (default: all)")
     w = sub.add_parser("warm-jit")
     w.add_argument("--out", required=True)
     try:
@@ -315,6 +378,10 @@ def main(argv: list[str] | None = None) -> int:
                 args.delta,
                 args.init,
                 args.checkpoints,
+                prior=args.prior,
+                prior_until=args.prior_until,
+                restarts=args.restarts,
+                select_at=args.select_at,
             )
             with atomic_path(args.out) as tmp:
                 table.to_parquet(tmp, index=False)
@@ -337,13 +404,11 @@ def main(argv: list[str] | None = None) -> int:
             for env in sorted(runs["env"].unique()):
                 stem = Path(f"{args.figure}_{env}")
                 # The main grid: the most common iteration count of each m.
-                main = (
-                    runs[runs["env"] == env]
-                    if args.init is None
-                    else runs[(runs["env"] == env) & (runs["init"] == args.init)]
+                main = _select(
+                    runs[runs["env"] == env], init=args.init, prior=args.prior, restarts=args.restarts
                 )
                 its = main.groupby("m")["iterations"].agg(lambda v: v.value_counts().idxmax()).to_dict()
-                save_figure(plot_fsc(runs, grad, env, args.init, its), stem)
+                save_figure(plot_fsc(main, grad, env, None, its), stem)
     except (ValueError, OSError) as exc:
         return _fail(f"fsc_experiment {args.cmd}: error: {exc}")
     return 0

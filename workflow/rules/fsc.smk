@@ -37,7 +37,11 @@ rule fsc_runs:
         it=r"\d+",
     params:
         source=lambda w: FSC_ENVS[w.fenv]["source"],
-        init=lambda w: FSC_SLUG[w.init],
+        init=_fsc_setting("init"),
+        prior=_fsc_setting("prior"),
+        prior_until=_fsc_setting("prior_until"),
+        restarts=_fsc_setting("restarts"),
+        select_at=_fsc_setting("select_at"),
         seeds=_fsc_seeds,
         schedule=FSC_SCHEDULE,
         delta=FSC["delta"],
@@ -48,6 +52,8 @@ rule fsc_runs:
         " --env {params.source} --label {wildcards.fenv} --nodes {wildcards.n} --m {wildcards.m}"
         " --seeds {params.seeds} --iterations {wildcards.it} --schedule '{params.schedule}'"
         " --delta {params.delta} --init '{params.init}' --checkpoints {params.checkpoints}"
+        " --prior {params.prior} --prior-until {params.prior_until} --restarts {params.restarts}"
+        " --select-at {params.select_at}"
         " --out {output} > {log} 2>&1"
 
 
@@ -89,8 +95,10 @@ rule fsc:
     log:
         "logs/fsc/report.log",
     params:
-        init=FSC["init"],
+        init=FSC_MAIN["init"],
+        prior=FSC_MAIN["prior"],
+        restarts=FSC_MAIN["restarts"],
     shell:
         "python -m saem_repro.analysis.fsc_experiment report --runs {input.runs}"
         " --gradient {input.gradient} --csv {output.csv} --md {output.md} --figure figures/fsc"
-        " --init '{params.init}' > {log} 2>&1"
+        " --init '{params.init}' --prior {params.prior} --restarts {params.restarts} > {log} 2>&1"

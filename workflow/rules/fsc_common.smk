@@ -30,34 +30,62 @@ def _fsc_envs():
 
 
 FSC_ENVS = _fsc_envs()
-FSC_SLUG = {}  # file-name slug -> init spec
+# The learner settings of a cell: the main grid's (top level of the file), or an extra
+# group's variant overriding some of them. prior_until and select_at are fractions of the
+# run's iterations.
+FSC_SETTING_KEYS = ("init", "prior", "prior_until", "restarts", "select_at")
+FSC_MAIN = {
+    "init": FSC["init"],
+    "prior": float(FSC.get("prior", 0.0)),
+    "prior_until": FSC.get("prior_until"),
+    "restarts": int(FSC.get("restarts", 1)),
+    "select_at": float(FSC.get("select_at", 0.25)),
+}
+FSC_SLUG = {}  # file-name slug -> settings
 
 
-def _slug(init):
-    s = init.replace(":", "_")
-    FSC_SLUG[s] = init
+def _slug(settings):
+    """File-name slug of a settings dict: the init, then only what differs from no prior and one run."""
+    s = settings["init"].replace(":", "_")
+    if settings["prior"] > 0:
+        s += f"-p{settings['prior']:g}" + (f"u{settings['prior_until']:g}" if settings["prior_until"] else "")
+    if settings["restarts"] > 1:
+        s += f"-r{settings['restarts']}s{settings['select_at']:g}"
+    FSC_SLUG[s] = settings
     return s
 
 
 def _fsc_cells():
-    """``{(env, init slug, N, m, iterations): n_seeds}``: the main grid, then the extras."""
+    """``{(env, settings slug, N, m, iterations): n_seeds}``: the main grid, then the extras."""
     cells = {}
+    main = _slug(FSC_MAIN)
     for env, spec in FSC_ENVS.items():
         for n in spec["nodes"]:
             for m, its in spec["iterations"].items():
-                cells[(env, _slug(FSC["init"]), n, int(m), its)] = spec.get("seeds", FSC["seeds"])
+                cells[(env, main, n, int(m), its)] = spec.get("seeds", FSC["seeds"])
     for group in FSC.get("extra", []):
         if group["env"] not in FSC_ENVS:
             continue
-        for init in group["inits"]:
+        for variant in group["variants"]:
+            slug = _slug({**FSC_MAIN, **variant})
             for n in group["nodes"]:
-                key = (group["env"], _slug(init), n, group["m"], group["iterations"])
+                key = (group["env"], slug, n, group["m"], group["iterations"])
                 cells[key] = max(cells.get(key, 0), group["seeds"])
     return cells
 
 
 FSC_CELLS = _fsc_cells()
 FSC_GRADIENT = sorted({(env, n) for env, spec in FSC_ENVS.items() for n in spec["nodes"]})
+
+
+def _fsc_setting(key):
+    """Snakemake params function: ``key`` of the cell's settings (``-`` for no annealing)."""
+
+    def get(w):
+        v = FSC_SLUG[w.init][key]
+        return "-" if v is None else v
+
+    return get
 
 
 def _fsc_seeds(w):
