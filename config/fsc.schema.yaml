@@ -23,6 +23,7 @@ properties:
       properties:
         source: {type: string}
         seeds: {type: integer, minimum: 1}
+        seeds_by_m: {type: object, additionalProperties: {type: integer, minimum: 1}}
         nodes: {type: array, minItems: 1, items: {type: integer, minimum: 1}}
         iterations:
           type: object

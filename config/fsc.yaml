@@ -1,29 +1,41 @@
 # Finite-state-controller experiments (issue 12): snakemake --cores 2 fsc
 # Read by workflow/rules/fsc.smk (validated against config/fsc.schema.yaml). Another file:
 #   SAEM_REPRO_FSC_CONFIG=config/fsc_quick.yaml snakemake --cores 2 fsc
-schedule: null        # null: the SAEM schedule of config/config.yaml (saem.schedule)
+schedule: null        # null: the SAEM schedule of config/config.yaml (saem.schedule, constant:0.7);
+                      # constant:0.3 / 0.9 / 1 and offset:20,power:0.7 measured no better (paper_notes.md)
 delta: 0.99
 init: "dirichlet:1"   # symmetry breaking of the main grid (ablation below)
+# MAP M-step: a symmetric Dirichlet(1 + prior) on every row of every law, pi ∝ Q + prior
+# (Q is a per-trajectory weighted count: Hallway's row masses are about 1e-4 .. 3e-2), annealed
+# linearly to 0 over the first prior_until of the iterations. It keeps unsampled actions and
+# node transitions alive while the laws are still being learnt (pi ∝ Q alone shrinks them by
+# 1 - alpha per iteration), then lets the controller become deterministic.
+prior: 1.0e-5
+prior_until: 0.5
+restarts: 1           # > 1: restarts scored by a sampled return at select_at (ablation below)
+select_at: 0.25
 seeds: 20             # seeds 0 .. seeds-1
-checkpoints: 25       # exactly evaluated iterates per run
+checkpoints: 20       # exactly evaluated iterates per run (of the kept run only)
 envs:
   hallway:
     source: hallway
     nodes: [1, 2, 4, 8, 16]
-    # m: iterations, the same expected number of env steps (2e7) per run
-    iterations: {100: 2000, 1000: 200, 10000: 20}
+    # m: iterations, the same expected number of env steps (8e7) per run
+    iterations: {100: 8000, 1000: 800, 10000: 80}
+    seeds_by_m: {100: 5, 10000: 5}   # the m comparison; m = 1000 is the main grid
   hallway2:
     source: "{shared}/Hallway2.pomdp"   # reference data (SAEM_REPRO_SHARED_DATA); skipped when absent
     nodes: [1, 4, 8]
-    iterations: {1000: 200}
+    iterations: {1000: 800}
     seeds: 5           # fewer than Hallway's 20: the 2-core machine's 20-minute budget
 gradient:             # exact-gradient reference (Adam on softmax logits)
   restarts: 4
   steps: 2000
   lr: 0.1
-  by_nodes:           # one step costs about 1 ms at N = 2, 4 ms at N = 8, 37 ms at N = 16
+  by_nodes:           # one step costs about 1 ms at N = 2, 4 ms at N = 8, 20 ms at N = 16
     16: {restarts: 2, steps: 1500}
-extra:                # further cells: symmetry-breaking ablation, long runs
-  - {env: hallway, nodes: [4], m: 1000, iterations: 200, seeds: 5,
-     inits: ["uniform", "dirichlet:0.3", "dirichlet-all:1", "split:1"]}
-  - {env: hallway, nodes: [4, 16], m: 1000, iterations: 1000, seeds: 2, inits: ["dirichlet:1", "split:1"]}
+extra:                # further cells at N = 4: what each choice does
+  - {env: hallway, nodes: [4], m: 1000, iterations: 800, seeds: 20,
+     variants: [{prior: 0}]}
+  - {env: hallway, nodes: [4], m: 1000, iterations: 800, seeds: 10,
+     variants: [{init: "uniform"}, {init: "split:1"}, {init: "dirichlet-all:1"}, {restarts: 4}]}

@@ -62,7 +62,8 @@ def _fsc_cells():
     for env, spec in FSC_ENVS.items():
         for n in spec["nodes"]:
             for m, its in spec["iterations"].items():
-                cells[(env, main, n, int(m), its)] = spec.get("seeds", FSC["seeds"])
+                seeds = spec.get("seeds_by_m", {}).get(int(m), spec.get("seeds", FSC["seeds"]))
+                cells[(env, main, n, int(m), its)] = seeds
     for group in FSC.get("extra", []):
         if group["env"] not in FSC_ENVS:
             continue
