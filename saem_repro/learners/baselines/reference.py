@@ -2,12 +2,12 @@
 
 Written from the equations in :mod:`saem_repro.learners.baselines.kernels`, not from the
 kernel code: an episode is an explicit loop over Python floats that reads its words from
-the project's streams replayed in plain Python
-(:class:`saem_repro.oracles.reference.Xoshiro256`, stream ``i`` of the run's key) and
-draws outcomes from the sampler's packed alias tables with the plain-Python draw rule
-(:func:`saem_repro.oracles.reference.packed_draw`), in the order the kernels' module
-docstring states. Given the same inputs it must produce the same trajectories (hence the
-same visit counts) and the same tables up to rounding.
+the project's streams (:func:`saem_repro.sampling.kernels.words`, stream ``i`` of the
+run's key; a word ``w`` is the uniform ``(w >> 11) 2^-53``) and draws outcomes from the
+sampler's packed alias tables (:func:`saem_repro.sampling.kernels.draw_outcome`, the draw
+rule that the sampler's tests check against a plain-Python one), in the order the
+kernels' module docstring states. Given the same inputs it must produce the same
+trajectories (hence the same visit counts) and the same tables up to rounding.
 """
 
 from __future__ import annotations
@@ -18,9 +18,30 @@ import numpy as np
 
 from saem_repro.learners.baselines.runner import METHODS, _hyper
 from saem_repro.models.tabular import TabularModel
-from saem_repro.oracles.reference import Xoshiro256, packed_draw
 from saem_repro.sampling import kernels as sk
+from saem_repro.sampling.kernels import draw_outcome as packed_draw
 from saem_repro.sampling.sampler import SaemSampler, iteration_key
+
+
+class _Stream:
+    """The words of one episode stream, consumed in order (enough for any episode of
+    length ``T``: at most 3 per step and 5 before the first)."""
+
+    def __init__(self, key: int, i: int) -> None:
+        self._key, self._i = np.uint64(key), i
+        self._w = [int(sk.words(self._key, i, 1)[0])]
+        self._k = 0
+
+    def reserve(self, T: int) -> None:
+        self._w = [int(w) for w in sk.words(self._key, self._i, 3 * T + 8)]
+
+    def word(self) -> int:
+        w = self._w[self._k]
+        self._k += 1
+        return w
+
+    def unit(self) -> float:
+        return (self.word() >> 11) / 9007199254740992.0
 
 
 def _behaviour(kind: int, param: float, row: list[float]) -> list[float]:
@@ -70,9 +91,10 @@ def reference_run(
     key = int(iteration_key(seed, 0))
     steps = 0
     for i in range(n_episodes):
-        rng = Xoshiro256(key, i)
+        rng = _Stream(key, i)
         rnd = rng.unit
         T = math.floor(math.log1p(-rnd()) / math.log(d))
+        rng.reserve(T)
         s = packed_draw(me, start, start_w, rng.word())
         x = packed_draw(me, z_off + s * z_w, z_w, rng.word()) if model.is_pomdp else s
         E = [[0.0] * A for _ in range(X)]
