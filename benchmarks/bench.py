@@ -822,7 +822,7 @@ def bench_saem_iterations(rows: Rows, cfg: Config, models: dict) -> None:
                 for k in range(1, n_py + 1):
                     res = sampler.statistic(policy, m, iteration_key(rep, k))
                     q = saem_update_q(q, res.S, steps(k))
-                    policy = policy_from_q(q, policy)
+                    policy = policy_from_q(q, policy, res.S)
                 py_best = min(py_best, (time.perf_counter() - t0) / n_py)
             rows.add(
                 "saem_iterations",

@@ -745,7 +745,7 @@ def _python_saem(model, m, iterations, seed, schedule, **kwargs):
     for k in range(1, iterations + 1):
         result = sampler.statistic(policy, m, iteration_key(seed, k))
         q = saem_update_q(q, result.S, steps(k))
-        policy = policy_from_q(q, policy)
+        policy = policy_from_q(q, policy, result.S)
         policies.append(policy)
         env_steps.append(env_steps[-1] + result.env_steps)
     return np.stack(policies), q, env_steps

@@ -141,11 +141,17 @@ def saem_update_q(q_prev: np.ndarray, statistic: np.ndarray, alpha: float) -> np
     return (1.0 - alpha) * q_prev + alpha * statistic
 
 
-def policy_from_q(q: np.ndarray, previous_policy: np.ndarray) -> np.ndarray:
+def policy_from_q(
+    q: np.ndarray, previous_policy: np.ndarray, statistic: np.ndarray | None = None
+) -> np.ndarray:
     """Eq. (40): ``pi_k(u | x) ∝ Q_k(x, u)``, the M-step maximiser of eq. (39).
 
     A row of ``Q_k`` with no mass (an input never reached with a reward so far) carries
-    no information; it keeps its previous policy instead of becoming undefined.
+    no information; it keeps its previous policy instead of becoming undefined. Given the
+    ``statistic`` ``S_k``, a row whose ``S_k`` row is zero keeps its previous policy too:
+    there ``Q_k = (1 - alpha_k) Q_{k-1}`` (eq. 38), and eq. (40) is scale-invariant, so
+    ``pi_k = pi_{k-1}`` exactly; recomputing it would only add rounding (and, in the
+    compiled loop, a rebuild of the sampling tables).
 
     Parameters
     ----------
@@ -153,6 +159,8 @@ def policy_from_q(q: np.ndarray, previous_policy: np.ndarray) -> np.ndarray:
         ``Q_k`` (non-negative).
     previous_policy : numpy.ndarray, shape (n_inputs, n_actions)
         ``pi_{k-1}``.
+    statistic : numpy.ndarray, shape (n_inputs, n_actions), optional
+        ``S_k``; omitted, every row with mass is renormalised.
 
     Returns
     -------
@@ -160,9 +168,11 @@ def policy_from_q(q: np.ndarray, previous_policy: np.ndarray) -> np.ndarray:
         ``pi_k``.
     """
     totals = q.sum(axis=1, keepdims=True)
-    has_mass = totals[:, 0] > 0.0
+    update = totals[:, 0] > 0.0
+    if statistic is not None:
+        update &= np.any(statistic != 0.0, axis=1)
     policy = previous_policy.copy()
-    policy[has_mass] = q[has_mass] / totals[has_mass]
+    policy[update] = q[update] / totals[update]
     return policy
 
 

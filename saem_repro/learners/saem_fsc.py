@@ -172,11 +172,13 @@ def split_nodes(fsc: FiniteStateController, q, target: int, rng: np.random.Gener
     return fsc2, out[1]
 
 
-def normalise_rows(q: np.ndarray, previous: np.ndarray) -> np.ndarray:
+def normalise_rows(q: np.ndarray, previous: np.ndarray, statistic: np.ndarray | None = None) -> np.ndarray:
     """Eq. 40 for a table of any rank: rows (last axis) of ``q`` normalised; a row with no
-    mass keeps its ``previous`` law (:func:`saem_repro.learners.saem.policy_from_q`)."""
+    mass, or (given ``statistic``) with a zero statistic row, keeps its ``previous`` law
+    (:func:`saem_repro.learners.saem.policy_from_q`)."""
     shape = q.shape
-    return policy_from_q(q.reshape(-1, shape[-1]), previous.reshape(-1, shape[-1])).reshape(shape)
+    flat = None if statistic is None else statistic.reshape(-1, shape[-1])
+    return policy_from_q(q.reshape(-1, shape[-1]), previous.reshape(-1, shape[-1]), flat).reshape(shape)
 
 
 @dataclass
@@ -228,11 +230,14 @@ class _Path:
         )
         prev = self.fsc
         # MAP M-step under a symmetric Dirichlet(1 + prior) on every row (prior = 0: eq. 40).
+        # Without a prior, a row with a zero statistic keeps its law exactly (Q is only
+        # rescaled there; saem_repro.learners.saem.policy_from_q), as the memoryless M-step.
         laws = (q[0], q[1], q[2]) if prior == 0 else (q[0] + prior, q[1] + prior, q[2] + prior)
+        stats = (stat.action, stat.node, stat.initial) if prior == 0 else (None, None, None)
         self.fsc = FiniteStateController(
-            normalise_rows(laws[0], prev.action),
-            normalise_rows(laws[1], prev.node),
-            normalise_rows(laws[2], prev.initial),
+            normalise_rows(laws[0], prev.action, stats[0]),
+            normalise_rows(laws[1], prev.node, stats[1]),
+            normalise_rows(laws[2], prev.initial, stats[2]),
         )
         self.q = q
         if k in self.splits:

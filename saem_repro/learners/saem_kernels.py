@@ -9,6 +9,12 @@ statistic ``S_k`` (the serial or the threaded driver: bit-identical), then
     Q_k = (1 - alpha_k) Q_{k-1} + alpha_k S_k                                   (eq. 38)
     pi_k(u | x) = Q_k(x, u) / sum_u' Q_k(x, u')   for rows with positive mass   (eq. 40)
 
+where a row whose ``S_k`` row is zero keeps ``pi_{k-1}`` exactly (``Q_k`` is then
+``Q_{k-1}`` scaled, eq. 40 is scale-invariant), and the sampling tables are rebuilt only
+when some row changed: at small ``m`` most iterations see no reward (Hallway, m = 10:
+about 80 %), and the rebuild of the joint ``(o, u)`` table costs several times the
+sampling.
+
 with the same floating-point operations as the Python functions
 :func:`~saem_repro.learners.saem.saem_update_q` and
 :func:`~saem_repro.learners.saem.policy_from_q` (including NumPy's pairwise summation
@@ -80,19 +86,27 @@ def saem_iterations(model, var, obs_kind, obs, shift, seed, k0, alphas, m, q, pi
     are bit-identical.)"""
     n_inputs, n_actions = q.shape
     keep = out_pi.shape[0] > 0
+    pol = policy_tables(pi, obs_kind, obs, shift)
     for j in range(alphas.size):
         key = seed_sequence_key(np.uint64(seed), np.uint64(k0 + j))
-        pol = policy_tables(pi, obs_kind, obs, shift)
         S, steps = statistic_serial(model, pol, var, key, m)
         alpha = alphas[j]
         for x in range(n_inputs):
             for a in range(n_actions):
                 q[x, a] = (1.0 - alpha) * q[x, a] + alpha * S[x * n_actions + a]
         totals = row_sums(q)
+        changed = False
         for x in range(n_inputs):
-            if totals[x] > 0.0:
+            sampled = False
+            for a in range(n_actions):
+                if S[x * n_actions + a] != 0.0:
+                    sampled = True
+            if sampled and totals[x] > 0.0:
+                changed = True
                 for a in range(n_actions):
                     pi[x, a] = q[x, a] / totals[x]
+        if changed and j + 1 < alphas.size:
+            pol = policy_tables(pi, obs_kind, obs, shift)
         out_steps[j] = steps
         if keep:
             out_pi[j] = pi

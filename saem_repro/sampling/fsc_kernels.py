@@ -72,7 +72,9 @@ from saem_repro.sampling.kernels import (
     _joint_csr,
     _n_blocks,
     _next,
+    block_buffers,
     dense_rows_csr,
+    make_lanes,
     narrow_width,
     pack_table,
 )
@@ -165,13 +167,15 @@ def _fsc_geometry(model, pol):
 
 
 @njit(cache=True, _nrt=False, inline="always")
-def _fsc_step(me, rw, pe, geo, ratio, lane, pi_buf, eta_buf, w_buf):
+def _fsc_step(me, rw, pe, geo, ratio, lane, bufs, checked):
     """One env step of a lane ``(j, t, T, s, x, a, n, first, bpow, base, rng)``; step
     ``t`` records ``((n_t O + o_t) << shift) | u_t``, ``b(t) r_t`` and, for ``t + 1``, the
-    node event ``(n_t O + o_{t+1}) N + n_{t+1}``."""
+    node event ``(n_t O + o_{t+1}) N + n_{t+1}``. ``checked`` as in
+    :func:`saem_repro.sampling.kernels._step`."""
     j, t, T, s, x, a, n, first, bpow, base, r0, r1, r2, r3 = lane
-    if t > T:
+    if checked and t > T:
         return lane
+    pi_buf, eta_buf, w_buf = bufs
     n_states = geo[0]
     w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
     row = a * n_states + s
@@ -180,7 +184,7 @@ def _fsc_step(me, rw, pe, geo, ratio, lane, pi_buf, eta_buf, w_buf):
     n_obs = geo[20]
     pi_buf[pos] = np.int32(((n * n_obs + x) << geo[10]) | a)
     w_buf[pos] = bpow * rw[row * n_states + s2]
-    if t < T:
+    if not checked or t < T:
         obs_kind = geo[1]
         n_nodes = geo[19]
         w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
@@ -279,39 +283,8 @@ def _fsc_service(
     return lane, nxt + 1
 
 
-@njit(cache=True, _nrt=False)
-def _fsc_lanes(
-    me, rw, pe, geo, code, ratio, lens, states, lo, cap, offsets, accumulate, bufs, acc, first_out
-):
-    """The lock-step loop (as :func:`saem_repro.sampling.kernels._lanes`)."""
-    pi_buf, eta_buf, w_buf = bufs
-    nxt = 0
-    l0 = _fsc_idle()
-    l1 = _fsc_idle()
-    l2 = _fsc_idle()
-    l3 = _fsc_idle()
-    while True:
-        l0, nxt = _fsc_service(
-            me, pe, geo, code, l0, 0, nxt, lens, states, lo, cap, offsets, accumulate, bufs, acc, first_out
-        )
-        l1, nxt = _fsc_service(
-            me, pe, geo, code, l1, 1, nxt, lens, states, lo, cap, offsets, accumulate, bufs, acc, first_out
-        )
-        l2, nxt = _fsc_service(
-            me, pe, geo, code, l2, 2, nxt, lens, states, lo, cap, offsets, accumulate, bufs, acc, first_out
-        )
-        l3, nxt = _fsc_service(
-            me, pe, geo, code, l3, 3, nxt, lens, states, lo, cap, offsets, accumulate, bufs, acc, first_out
-        )
-        if l0[0] < 0 and l1[0] < 0 and l2[0] < 0 and l3[0] < 0:
-            break
-        while True:
-            l0 = _fsc_step(me, rw, pe, geo, ratio, l0, pi_buf, eta_buf, w_buf)
-            l1 = _fsc_step(me, rw, pe, geo, ratio, l1, pi_buf, eta_buf, w_buf)
-            l2 = _fsc_step(me, rw, pe, geo, ratio, l2, pi_buf, eta_buf, w_buf)
-            l3 = _fsc_step(me, rw, pe, geo, ratio, l3, pi_buf, eta_buf, w_buf)
-            if l0[1] > l0[2] or l1[1] > l1[2] or l2[1] > l2[2] or l3[1] > l3[2]:
-                break
+#: The shared lock-step loop (:func:`saem_repro.sampling.kernels.make_lanes`).
+_fsc_lanes = make_lanes(_fsc_step, _fsc_service, _fsc_idle)
 
 
 @njit(cache=True)
@@ -407,9 +380,7 @@ def _fsc_reduce(pol, n_actions, acc, steps, m):
 @njit(cache=True)
 def fsc_statistic_serial(model, pol, var, key, m):
     """``(S_flat, env_steps)`` of the controller on the calling thread (module docstring)."""
-    n_blocks = _n_blocks(m)
-    acc = np.zeros((n_blocks, _fsc_acc_size(pol)))
-    steps = np.zeros(n_blocks, dtype=np.int64)
+    n_blocks, acc, steps = block_buffers(m, _fsc_acc_size(pol))
     for b in range(n_blocks):
         _fsc_block(model, pol, var, key, m, b, n_blocks, acc, steps)
     return _fsc_reduce(pol, model.layout[ML_ACTIONS], acc, steps, m)
@@ -418,9 +389,7 @@ def fsc_statistic_serial(model, pol, var, key, m):
 @njit(parallel=True, cache=True)
 def fsc_statistic_parallel(model, pol, var, key, m):
     """:func:`fsc_statistic_serial` with the blocks spread over Numba's threads."""
-    n_blocks = _n_blocks(m)
-    acc = np.zeros((n_blocks, _fsc_acc_size(pol)))
-    steps = np.zeros(n_blocks, dtype=np.int64)
+    n_blocks, acc, steps = block_buffers(m, _fsc_acc_size(pol))
     for b in prange(n_blocks):
         _fsc_block(model, pol, var, key, m, b, n_blocks, acc, steps)
     return _fsc_reduce(pol, model.layout[ML_ACTIONS], acc, steps, m)

@@ -507,7 +507,7 @@ def _first_input(me, pe, geo, s, r0, r1, r2, r3):
 
 
 @njit(cache=True, _nrt=False, inline="always")
-def _step(me, rw, pe, geo, ratio, lane, xu_buf, w_buf, checked):
+def _step(me, rw, pe, geo, ratio, lane, bufs, checked):
     """Advance one lane by one env step.
 
     ``lane = (j, t, T, s, x, a, bpow, base, r0, r1, r2, r3)``: block-local trajectory
@@ -521,6 +521,7 @@ def _step(me, rw, pe, geo, ratio, lane, xu_buf, w_buf, checked):
     j, t, T, s, x, a, bpow, base, r0, r1, r2, r3 = lane
     if checked and t > T:
         return lane
+    xu_buf, w_buf = bufs
     n_states = geo[0]
     w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
     row = a * n_states + s
@@ -584,13 +585,16 @@ def _finish(code, lane, xu_buf, w_buf, acc):
 
 
 @njit(cache=True, _nrt=False, inline="always")
-def _service(me, pe, geo, code, lane, lane_id, nxt, lens, states, lo, cap, offsets, accumulate, xu, wb, acc):
+def _service(
+    me, pe, geo, code, lane, lane_id, nxt, lens, states, lo, cap, offsets, accumulate, bufs, acc, extra
+):
     """A lane that has finished (or is idle): add its trajectory, then start the block's
-    next one if any. Returns ``(lane, nxt)``."""
+    next one if any. Returns ``(lane, nxt)``. (``extra`` is unused: the signature is the
+    one :func:`_lanes` calls.)"""
     if lane[1] <= lane[2]:
         return lane, nxt
     if accumulate and lane[0] >= 0:
-        _finish(code, lane, xu, wb, acc)
+        _finish(code, lane, bufs[0], bufs[1], acc)
     if nxt >= lens.size:
         return _idle(), nxt
     j = nxt
@@ -622,47 +626,63 @@ def _block_lengths(key, lo, hi, var):
     return lens, states
 
 
-@njit(cache=True, _nrt=False)
-def _lanes(me, rw, pe, geo, code, ratio, lens, states, lo, cap, offsets, accumulate, xu, wb, acc):
-    """The lock-step loop of :func:`_run_block` (no allocation here, hence no reference
-    counting: with it, every array use in the loop cost an atomic update)."""
-    nxt = 0
-    l0 = _idle()
-    l1 = _idle()
-    l2 = _idle()
-    l3 = _idle()
-    while True:
-        l0, nxt = _service(
-            me, pe, geo, code, l0, 0, nxt, lens, states, lo, cap, offsets, accumulate, xu, wb, acc
-        )
-        l1, nxt = _service(
-            me, pe, geo, code, l1, 1, nxt, lens, states, lo, cap, offsets, accumulate, xu, wb, acc
-        )
-        l2, nxt = _service(
-            me, pe, geo, code, l2, 2, nxt, lens, states, lo, cap, offsets, accumulate, xu, wb, acc
-        )
-        l3, nxt = _service(
-            me, pe, geo, code, l3, 3, nxt, lens, states, lo, cap, offsets, accumulate, xu, wb, acc
-        )
-        if l0[0] < 0 and l1[0] < 0 and l2[0] < 0 and l3[0] < 0:
-            break
-        # Lock-step until some lane finishes: four independent dependency chains. With
-        # all four lanes busy, the first k = min(T - t) steps need neither the finished
-        # test nor the last-step test (same draws, same order: ~8 % per step).
-        if l0[0] >= 0 and l1[0] >= 0 and l2[0] >= 0 and l3[0] >= 0:
-            k = min(min(l0[2] - l0[1], l1[2] - l1[1]), min(l2[2] - l2[1], l3[2] - l3[1]))
-            for _ in range(k):
-                l0 = _step(me, rw, pe, geo, ratio, l0, xu, wb, False)
-                l1 = _step(me, rw, pe, geo, ratio, l1, xu, wb, False)
-                l2 = _step(me, rw, pe, geo, ratio, l2, xu, wb, False)
-                l3 = _step(me, rw, pe, geo, ratio, l3, xu, wb, False)
+def make_lanes(step, service, idle):
+    """The lock-step loop of :data:`LANES` lanes over one block for a policy kind given by
+    its ``step(me, rw, pe, geo, ratio, lane, bufs, checked)``, ``service(...)`` (finish a
+    lane's trajectory, start the next) and ``idle()`` lane: the memoryless kernel
+    (:func:`_step`, :func:`_service`, :func:`_idle`) and the finite-state-controller
+    kernel (:mod:`saem_repro.sampling.fsc_kernels`) share this one body. The three are
+    closure constants, so Numba inlines them as if written here (passed as arguments
+    they would be called through pointers, ~10x slower and uncacheable); the loop is
+    compiled, and cached, inside its callers.
+    """
+
+    @njit(cache=True, _nrt=False)
+    def lanes(me, rw, pe, geo, code, ratio, lens, states, lo, cap, offsets, accumulate, bufs, acc, extra):
+        # No allocation here, hence no reference counting: with it, every array use in
+        # the loop cost an atomic update.
+        nxt = 0
+        l0 = idle()
+        l1 = idle()
+        l2 = idle()
+        l3 = idle()
         while True:
-            l0 = _step(me, rw, pe, geo, ratio, l0, xu, wb, True)
-            l1 = _step(me, rw, pe, geo, ratio, l1, xu, wb, True)
-            l2 = _step(me, rw, pe, geo, ratio, l2, xu, wb, True)
-            l3 = _step(me, rw, pe, geo, ratio, l3, xu, wb, True)
-            if l0[1] > l0[2] or l1[1] > l1[2] or l2[1] > l2[2] or l3[1] > l3[2]:
+            l0, nxt = service(
+                me, pe, geo, code, l0, 0, nxt, lens, states, lo, cap, offsets, accumulate, bufs, acc, extra
+            )
+            l1, nxt = service(
+                me, pe, geo, code, l1, 1, nxt, lens, states, lo, cap, offsets, accumulate, bufs, acc, extra
+            )
+            l2, nxt = service(
+                me, pe, geo, code, l2, 2, nxt, lens, states, lo, cap, offsets, accumulate, bufs, acc, extra
+            )
+            l3, nxt = service(
+                me, pe, geo, code, l3, 3, nxt, lens, states, lo, cap, offsets, accumulate, bufs, acc, extra
+            )
+            if l0[0] < 0 and l1[0] < 0 and l2[0] < 0 and l3[0] < 0:
                 break
+            # Lock-step until some lane finishes: four independent dependency chains. With
+            # all four lanes busy, the first k = min(T - t) steps need neither the finished
+            # test nor the last-step test (same draws, same order: ~8 % per step).
+            if l0[0] >= 0 and l1[0] >= 0 and l2[0] >= 0 and l3[0] >= 0:
+                k = min(min(l0[2] - l0[1], l1[2] - l1[1]), min(l2[2] - l2[1], l3[2] - l3[1]))
+                for _ in range(k):
+                    l0 = step(me, rw, pe, geo, ratio, l0, bufs, False)
+                    l1 = step(me, rw, pe, geo, ratio, l1, bufs, False)
+                    l2 = step(me, rw, pe, geo, ratio, l2, bufs, False)
+                    l3 = step(me, rw, pe, geo, ratio, l3, bufs, False)
+            while True:
+                l0 = step(me, rw, pe, geo, ratio, l0, bufs, True)
+                l1 = step(me, rw, pe, geo, ratio, l1, bufs, True)
+                l2 = step(me, rw, pe, geo, ratio, l2, bufs, True)
+                l3 = step(me, rw, pe, geo, ratio, l3, bufs, True)
+                if l0[1] > l0[2] or l1[1] > l1[2] or l2[1] > l2[2] or l3[1] > l3[2]:
+                    break
+
+    return lanes
+
+
+_lanes = make_lanes(_step, _service, _idle)
 
 
 @njit(cache=True)
@@ -698,9 +718,9 @@ def _run_block(model, pol, var, key, lo, hi, offsets, accumulate, xu_out, w_out,
         cap,
         offsets,
         accumulate,
-        xu,
-        wb,
+        (xu, wb),
         acc,
+        offsets,
     )
     return n_steps
 
@@ -750,15 +770,21 @@ def _acc_size(pol):
 
 
 @njit(cache=True)
+def block_buffers(m, acc_size):
+    """``(n_blocks, acc, steps)`` of a driver: the block count for ``m`` trajectories, one
+    zeroed accumulator row of ``acc_size`` per block and one step count per block."""
+    n_blocks = _n_blocks(m)
+    return n_blocks, np.zeros((n_blocks, acc_size)), np.zeros(n_blocks, dtype=np.int64)
+
+
+@njit(cache=True)
 def statistic_serial(model, pol, var, key, m):
     """``(S, env_steps)`` of eq. 38 on the calling thread (flat ``S``, divided by ``m``).
 
     The same blocks in the same order as :func:`statistic_parallel`, hence bit-identical
     output, without the thread pool's start-up cost (which dominates for small ``m``).
     """
-    n_blocks = _n_blocks(m)
-    acc = np.zeros((n_blocks, _acc_size(pol)))
-    steps = np.zeros(n_blocks, dtype=np.int64)
+    n_blocks, acc, steps = block_buffers(m, _acc_size(pol))
     for b in range(n_blocks):
         _statistic_block(model, pol, var, key, m, b, n_blocks, acc, steps)
     return _reduce(pol, model.layout[ML_ACTIONS], acc, steps, m)
@@ -767,9 +793,7 @@ def statistic_serial(model, pol, var, key, m):
 @njit(parallel=True, cache=True)
 def statistic_parallel(model, pol, var, key, m):
     """:func:`statistic_serial` with the blocks spread over Numba's threads."""
-    n_blocks = _n_blocks(m)
-    acc = np.zeros((n_blocks, _acc_size(pol)))
-    steps = np.zeros(n_blocks, dtype=np.int64)
+    n_blocks, acc, steps = block_buffers(m, _acc_size(pol))
     for b in prange(n_blocks):
         _statistic_block(model, pol, var, key, m, b, n_blocks, acc, steps)
     return _reduce(pol, model.layout[ML_ACTIONS], acc, steps, m)
