@@ -53,7 +53,7 @@ from saem_repro.models import chain, hallway
 from saem_repro.models.registry import EXPERIMENTS
 from saem_repro.oracles.reference import ReferenceSampler, reference_sample_trajectories, reference_statistic
 from saem_repro.oracles.vectorized import VectorizedSampler
-from saem_repro.sampling import kernels
+from saem_repro.sampling import drivers, kernels
 from saem_repro.sampling import sampler as sampler_module
 from saem_repro.sampling.sampler import SaemSampler, iteration_key
 
@@ -273,7 +273,7 @@ def bench_throughput(rows: Rows, cfg: Config, models: dict) -> None:
             for th in thread_counts:
                 # The sampler's default kernel choice, i.e. what a SAEM run gets.
                 _set_threads(th)
-                note = f"default choice: kernels.{_kernel_used(kern, m)}"
+                note = f"default choice: drivers.{_kernel_used(kern, m)}"
                 runs = _timed(
                     lambda k: kern.statistic(pol, m, iteration_key(1, k + 1)).env_steps,
                     cfg.repeats,
@@ -594,43 +594,26 @@ def bench_parallel(rows: Rows, cfg: Config, models: dict) -> bool:
                         note=f"{note}; first key: {steps} steps",
                     )
                 one, two = times[("numba", 1, True)], times[("numba", 2, True)]
-                rows.add(
-                    "parallel",
-                    env,
-                    m,
-                    "numba",
-                    2,
-                    "speedup_best",
-                    min(one) / min(two),
-                    "x",
-                    target=TARGET_PARALLEL,
-                    note="threaded kernel, 1 -> 2 threads",
-                )
-                rows.add(
-                    "parallel",
-                    env,
-                    m,
-                    "numba",
-                    2,
-                    "speedup_median",
-                    statistics.median(one) / statistics.median(two),
-                    "x",
-                    target=TARGET_PARALLEL,
-                    note="threaded kernel, 1 -> 2 threads",
-                )
+                speedups = [
+                    ("speedup_best", min(one) / min(two), "threaded kernel, 1 -> 2 threads"),
+                    (
+                        "speedup_median",
+                        statistics.median(one) / statistics.median(two),
+                        "threaded kernel, 1 -> 2 threads",
+                    ),
+                ]
                 if HAS_PARALLEL_FLAG:
                     serial = times[("numba-serial", 1, False)]
+                    speedups.append(
+                        (
+                            "speedup_vs_serial_best",
+                            min(serial) / min(two),
+                            "serial kernel -> threaded kernel on 2 threads",
+                        )
+                    )
+                for metric, value, note in speedups:
                     rows.add(
-                        "parallel",
-                        env,
-                        m,
-                        "numba",
-                        2,
-                        "speedup_vs_serial_best",
-                        min(serial) / min(two),
-                        "x",
-                        target=TARGET_PARALLEL,
-                        note="serial kernel -> threaded kernel on 2 threads",
+                        "parallel", env, m, "numba", 2, metric, value, "x", target=TARGET_PARALLEL, note=note
                     )
                 rows.add(
                     "parallel",
@@ -656,7 +639,7 @@ def bench_parallel(rows: Rows, cfg: Config, models: dict) -> bool:
 def bench_side_by_side(rows: Rows, cfg: Config, models: dict) -> None:
     """One thread, the same key set for every contender, timed in turn in every round.
 
-    ``kernel``: :func:`kernels.statistic_serial` (what :meth:`SaemSampler.statistic` runs on
+    ``kernel``: :func:`drivers.statistic_serial` (what :meth:`SaemSampler.statistic` runs on
     one thread); ``naive``: :func:`naive_kernel.naive_statistic` (NumPy's generator inside
     njit, searchsorted over cumulative rows); ``floor``: the kernel's own generator drawing
     the words the kernel drew, per trajectory stream (:func:`naive_kernel.words_floor`);
@@ -682,7 +665,7 @@ def bench_side_by_side(rows: Rows, cfg: Config, models: dict) -> None:
                 for key in keys:
                     lens = kernels.lengths(key, m, kern.variant_params)
                     counts.append(np.array([kern.uniforms_used(int(T) + 1, 1) for T in lens], dtype=np.int64))
-                kernel_call = lambda j: kernels.statistic_serial(  # noqa: E731
+                kernel_call = lambda j: drivers.statistic_serial(  # noqa: E731
                     kern.model_tables, tables, kern.variant_params, keys[j], m
                 )
                 naive_call = lambda j: naive_statistic(j + 1, m, *naive_args)  # noqa: E731
@@ -725,7 +708,7 @@ def bench_side_by_side(rows: Rows, cfg: Config, models: dict) -> None:
                 for name, per_step in best.items():
                     extrap = name == "reference" and m_sub < m
                     note = {
-                        "kernel": "kernels.statistic_serial (packed tables, 4 lanes)",
+                        "kernel": "drivers.statistic_serial (packed tables, 4 lanes)",
                         "naive": "np.random in njit, searchsorted on cumulative rows, one trajectory at a time",
                         "floor": f"xoshiro256** words only, {words:.2f} words/step as the kernel",
                         "reference": f"plain Python, {m_sub} trajectories timed",
@@ -1199,18 +1182,7 @@ def report(frame: pd.DataFrame, machine: dict) -> str:
                     "per repetition, rate per step extrapolated (column `extrapolated`)",
                 ]
         else:
-            cols = [
-                "env",
-                "m",
-                "implementation",
-                "threads",
-                "metric",
-                "value",
-                "unit",
-                "target",
-                "meets_target",
-                "note",
-            ]
+            cols = [c for c in COLUMNS if c not in ("benchmark", "extrapolated")]
             part = part.assign(note=part.note.str.slice(0, 50))
             lines.append(part[cols].to_markdown(index=False))
     checked = frame[frame.target != ""]

@@ -606,16 +606,12 @@ def test_model_must_be_tabular():
 # ------------------------------------------------------------------------------------------
 # warm_jit
 # ------------------------------------------------------------------------------------------
+#: The columns of warm_jit's report, in order.
+WARM_JIT_COLUMNS = "kernel model variant seconds cache_hits cache_misses source".split()
+
+
 def _check_report(report: pd.DataFrame) -> None:
-    assert list(report.columns) == [
-        "kernel",
-        "model",
-        "variant",
-        "seconds",
-        "cache_hits",
-        "cache_misses",
-        "source",
-    ]
+    assert list(report.columns) == WARM_JIT_COLUMNS
     keys = set(zip(report["kernel"], report["model"].fillna(""), report["variant"].fillna("")))
     for model in ("chain", "hallway"):
         for variant in ("infinite", "finite", "terminal"):
@@ -663,15 +659,7 @@ def test_warm_jit_in_process_after_use_needs_nothing_new():
 def test_warm_jit_cli_prints_the_table(capsys):
     assert main(["warm-jit"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].split("\t") == [
-        "kernel",
-        "model",
-        "variant",
-        "seconds",
-        "cache_hits",
-        "cache_misses",
-        "source",
-    ]
+    assert lines[0].split("\t") == WARM_JIT_COLUMNS
     assert len(lines) == 1 + 19  # header + one row per (kernel, model, variant) of warm_jit
 
 

@@ -16,8 +16,6 @@ import contextlib
 import os
 import random
 import signal
-import subprocess
-import sys
 import time
 
 import pytest
@@ -30,6 +28,7 @@ from workflow_helpers import (
     partial_files,
     result_tables,
     snakemake,
+    start_quick_workflow,
 )
 
 from saem_repro.workflow_config import output_dirs, run_targets
@@ -49,13 +48,7 @@ def _outputs(workdir, config) -> list:
 def _kill_at(workdir, outputs, level: int, delay: float) -> bool:
     """Start the workflow, SIGKILL its process group once ``level`` outputs exist (plus
     ``delay`` s). Returns whether it was killed (False: it finished first)."""
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "snakemake", "--cores", "2", "--configfile", QUICK],
-        cwd=workdir,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
+    proc = start_quick_workflow(workdir)
     deadline = time.monotonic() + 300
     try:
         while sum(p.exists() for p in outputs) < level and proc.poll() is None:

@@ -17,15 +17,13 @@ import math
 import os
 import shutil
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pandas as pd
 import pytest
 import yaml
-from workflow_helpers import QUICK, REPO, copy_workflow, snakemake
+from workflow_helpers import QUICK, REPO, copy_workflow, snakemake, start_quick_workflow
 
 from saem_repro.workflow_config import run_targets
 
@@ -187,16 +185,8 @@ def test_quick_summary_has_a_verdict_for_each_claim(quick_run):
         assert needle in text
     assert text.count("|") > 20
     claims = pd.read_csv(workdir / QRES / "claims.csv")
-    assert list(claims.columns[:8]) == [
-        "claim",
-        "verdict",
-        "criterion",
-        "n_runs",
-        "successes",
-        "fraction",
-        "ci_low",
-        "ci_high",
-    ]
+    expected = ["claim", "verdict", "criterion", "n_runs", "successes", "fraction", "ci_low", "ci_high"]
+    assert list(claims.columns[:8]) == expected
     runs_claims = claims[claims["claim"].str.startswith(("Chain", "Hallway, m"))]
     assert len(runs_claims) == 4 and (runs_claims["n_runs"] == len(_quick_config()["seeds"])).all()
     assert ((claims["ci_low"] <= claims["fraction"]) & (claims["fraction"] <= claims["ci_high"])).sum() >= 6
@@ -333,13 +323,7 @@ def test_killed_run_resumes_without_redoing_finished_jobs(tmp_path, quick_run, h
     workdir = _copy_workflow(tmp_path)
     config = _quick_config()
     runs = [workdir / p for p in run_targets(config)]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "snakemake", "--cores", "2", "--configfile", QUICK],
-        cwd=workdir,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
+    proc = start_quick_workflow(workdir)
     try:
         deadline = time.monotonic() + 240
         while sum(p.exists() for p in runs) < 4:

@@ -51,6 +51,18 @@ def snakemake(workdir: Path, *args: str, timeout: float = 300, env=None) -> subp
     )
 
 
+def start_quick_workflow(workdir: Path) -> subprocess.Popen:
+    """``snakemake --cores 2 --configfile config/quick.yaml`` started in ``workdir`` in its
+    own session (so the test can kill the whole process group), output discarded."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "snakemake", "--cores", "2", "--configfile", QUICK],
+        cwd=workdir,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+
+
 def _is_table(path: Path) -> bool:
     return path.suffix in (".csv", ".parquet") or path.name in ("theorem1.md", "theorem1.tex", "summary.md")
 

@@ -26,7 +26,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from saem_repro.sampling.kernels import policy_tables, seed_sequence_key, statistic_serial
+from saem_repro.sampling.drivers import statistic_serial
+from saem_repro.sampling.kernels import policy_tables, seed_sequence_key
 
 
 @njit(cache=True)

@@ -25,7 +25,7 @@ trajectory, in order: ``T`` (not finite), ``x_0``, ``o_0`` (POMDP), ``n_0`` (onl
 (only if ``N > 1``), ``u_{t+1}`` -- except that with ``N = 1`` on a POMDP whose
 observations do not depend on the action, ``(o_{t+1}, u_{t+1})`` is one joint word as in
 the memoryless kernel. With ``N = 1`` the tables, words, accumulation order and hence
-``S_pi`` are therefore bit-identical to :func:`saem_repro.sampling.kernels.statistic_serial`.
+``S_pi`` are therefore bit-identical to :func:`saem_repro.sampling.drivers.statistic_serial`.
 
 The flat result holds ``S_pi`` (``N*O*A``), then ``S_eta`` (``N*O*N``), then ``S_iota``
 (``O*N``).
@@ -38,17 +38,6 @@ from numba import njit, prange
 
 from saem_repro.sampling.kernels import (
     LANES,
-    ML_ACTIONS,
-    ML_O,
-    ML_O_W,
-    ML_OBS,
-    ML_P,
-    ML_P_W,
-    ML_START,
-    ML_START_W,
-    ML_STATES,
-    ML_Z0,
-    ML_Z0_W,
     OBS_JOINT,
     OBS_NONE,
     PL_ETA,
@@ -65,15 +54,16 @@ from saem_repro.sampling.kernels import (
     PL_SHIFT,
     PL_SIZE,
     POLICY_FSC,
-    VARIANT_TERMINAL,
     PolicyTables,
-    _block_lengths,
     _draw,
+    _geometry,
     _joint_csr,
     _n_blocks,
     _next,
-    block_buffers,
+    block_plan,
+    block_range,
     dense_rows_csr,
+    finish_events,
     make_lanes,
     narrow_width,
     pack_table,
@@ -139,30 +129,17 @@ def fsc_policy_tables(action, node, initial, obs_kind, obs, shift):
 
 @njit(cache=True, _nrt=False)
 def _fsc_geometry(model, pol):
-    ml = model.layout
+    """The memoryless kernel's scalars (:func:`saem_repro.sampling.kernels._geometry`,
+    fields 0-14) followed by the controller's: node-transition rows and width (15, 16),
+    initial-node rows and width (17, 18), ``N`` (19) and the number of observations (20)."""
     pl = pol.layout
-    return (
-        ml[ML_STATES],  # 0
-        ml[ML_OBS],
-        ml[ML_START],
-        ml[ML_START_W],
-        ml[ML_P],
-        ml[ML_P_W],  # 5
-        ml[ML_O],
-        ml[ML_O_W],
-        ml[ML_Z0],
-        ml[ML_Z0_W],
-        pl[PL_SHIFT],  # 10
-        pl[PL_PI],
-        pl[PL_PI_W],
-        pl[PL_J],
-        pl[PL_J_W],
-        pl[PL_ETA],  # 15
+    return _geometry(model, pol) + (
+        pl[PL_ETA],
         pl[PL_ETA_W],
         pl[PL_IOTA],
         pl[PL_IOTA_W],
         pl[PL_NODES],
-        pl[PL_OBS],  # 20
+        pl[PL_OBS],
     )
 
 
@@ -236,29 +213,15 @@ def _fsc_idle():
 
 @njit(cache=True, _nrt=False)
 def _fsc_finish(code, lane, pi_buf, eta_buf, w_buf, acc, eta_base, iota_base):
-    """Add a finished trajectory's three kinds of events into ``acc`` (the ``S_pi``
-    operations are the memoryless kernel's, in the same order)."""
+    """Add a finished trajectory's three kinds of events into ``acc``: the ``S_pi`` visits
+    exactly as the memoryless kernel adds them, the node events of steps ``t >= 1``, and
+    the initial ``(o_0, n_0)`` with the weight of step 0 (disjoint ranges of ``acc``, so
+    each entry sees its additions in the same order as in one interleaved pass)."""
     T = lane[2]
-    first = lane[7]
     base = lane[9]
-    if code == VARIANT_TERMINAL:
-        r_last = w_buf[base + np.uint64(T)]
-        for t in range(T + 1):
-            p = base + np.uint64(t)
-            acc[np.uint64(pi_buf[p])] += r_last
-            if t > 0:
-                acc[eta_base + np.uint64(eta_buf[p])] += r_last
-        acc[iota_base + first] += r_last
-    else:
-        inv_len = 1.0 / (T + 1)
-        g = 0.0
-        for t in range(T, -1, -1):
-            p = base + np.uint64(t)
-            g += w_buf[p]
-            acc[np.uint64(pi_buf[p])] += g * inv_len
-            if t > 0:
-                acc[eta_base + np.uint64(eta_buf[p])] += g * inv_len
-        acc[iota_base + first] += g * inv_len
+    w0 = finish_events(code, T, base, pi_buf, w_buf, acc, np.uint64(0), 0)
+    finish_events(code, T, base, eta_buf, w_buf, acc, eta_base, 1)
+    acc[iota_base + lane[7]] += w0
 
 
 @njit(cache=True, _nrt=False, inline="always")
@@ -290,12 +253,7 @@ _fsc_lanes = make_lanes(_fsc_step, _fsc_service, _fsc_idle)
 @njit(cache=True)
 def _fsc_run_block(model, pol, var, key, lo, hi, offsets, accumulate, out_bufs, acc, first_out):
     """Trajectories ``lo..hi-1`` of the controller; returns their number of steps."""
-    lens, states = _block_lengths(key, lo, hi, var)
-    n_steps = 0
-    cap = 1
-    for j in range(lens.size):
-        n_steps += lens[j] + 1
-        cap = max(cap, lens[j] + 1)
+    lens, states, n_steps, cap = block_plan(key, lo, hi, var)
     if accumulate:
         bufs = (
             np.empty(LANES * cap, dtype=np.int32),
@@ -304,23 +262,8 @@ def _fsc_run_block(model, pol, var, key, lo, hi, offsets, accumulate, out_bufs, 
         )
     else:
         bufs = out_bufs
-    _fsc_lanes(
-        model.entries,
-        model.rewards,
-        pol.entries,
-        _fsc_geometry(model, pol),
-        var.code,
-        var.ratio,
-        lens,
-        states,
-        lo,
-        cap,
-        offsets,
-        accumulate,
-        bufs,
-        acc,
-        first_out,
-    )
+    tables = (model.entries, model.rewards, pol.entries, _fsc_geometry(model, pol), var.code, var.ratio)
+    _fsc_lanes(*tables, lens, states, lo, cap, offsets, accumulate, bufs, acc, first_out)
     return n_steps
 
 
@@ -333,8 +276,7 @@ def _fsc_acc_size(pol):
 
 @njit(cache=True)
 def _fsc_block(model, pol, var, key, m, b, n_blocks, acc, steps):
-    lo = (b * m) // n_blocks
-    hi = ((b + 1) * m) // n_blocks
+    lo, hi = block_range(m, b, n_blocks)
     dummy = (np.empty(0, dtype=np.int32), np.empty(0, dtype=np.int32), np.empty(0))
     steps[b] = _fsc_run_block(
         model,
@@ -377,24 +319,6 @@ def _fsc_reduce(pol, n_actions, acc, steps, m):
     return out, total_steps
 
 
-@njit(cache=True)
-def fsc_statistic_serial(model, pol, var, key, m):
-    """``(S_flat, env_steps)`` of the controller on the calling thread (module docstring)."""
-    n_blocks, acc, steps = block_buffers(m, _fsc_acc_size(pol))
-    for b in range(n_blocks):
-        _fsc_block(model, pol, var, key, m, b, n_blocks, acc, steps)
-    return _fsc_reduce(pol, model.layout[ML_ACTIONS], acc, steps, m)
-
-
-@njit(parallel=True, cache=True)
-def fsc_statistic_parallel(model, pol, var, key, m):
-    """:func:`fsc_statistic_serial` with the blocks spread over Numba's threads."""
-    n_blocks, acc, steps = block_buffers(m, _fsc_acc_size(pol))
-    for b in prange(n_blocks):
-        _fsc_block(model, pol, var, key, m, b, n_blocks, acc, steps)
-    return _fsc_reduce(pol, model.layout[ML_ACTIONS], acc, steps, m)
-
-
 @njit(parallel=True, cache=True)
 def fsc_trajectories(model, pol, var, key, m, offsets):
     """Flat ``(pi_idx, eta_idx, r, first)`` of all trajectories (trajectory ``i`` at
@@ -404,9 +328,7 @@ def fsc_trajectories(model, pol, var, key, m, offsets):
     bufs = (np.empty(total, dtype=np.int32), np.zeros(total, dtype=np.int32), np.empty(total))
     first = np.empty(m, dtype=np.int64)
     n_blocks = _n_blocks(m)
-    dummy = np.empty(0)
     for b in prange(n_blocks):
-        lo = (b * m) // n_blocks
-        hi = ((b + 1) * m) // n_blocks
-        _fsc_run_block(model, pol, var, key, lo, hi, offsets, False, bufs, dummy, first)
+        lo, hi = block_range(m, b, n_blocks)
+        _fsc_run_block(model, pol, var, key, lo, hi, offsets, False, bufs, np.empty(0), first)
     return bufs[0], bufs[1], bufs[2], first

@@ -14,7 +14,7 @@ import numba
 import numpy as np
 
 from saem_repro.policies.fsc import ControllerError, FiniteStateController
-from saem_repro.sampling import fsc_kernels, kernels
+from saem_repro.sampling import drivers, fsc_kernels, kernels
 from saem_repro.sampling.sampler import PARALLEL_MIN_STEPS, SaemSampler, _positive_int
 
 
@@ -86,7 +86,7 @@ class FscSampler(SaemSampler):
         k = self._key(key)
         if parallel is None:
             parallel = self.expected_steps(m) >= PARALLEL_MIN_STEPS and numba.get_num_threads() > 1
-        kernel = fsc_kernels.fsc_statistic_parallel if parallel else fsc_kernels.fsc_statistic_serial
+        kernel = drivers.statistic_parallel if parallel else drivers.statistic_serial
         S, steps = kernel(self.model_tables, pol, self.variant_params, k, m)
         O, A = self.n_inputs, self.n_actions
         a, b = N * O * A, N * O * A + N * O * N

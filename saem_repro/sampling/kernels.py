@@ -12,7 +12,7 @@ Validation lives in :mod:`saem_repro.sampling.sampler`; everything here is ``@nj
 
 Kernel API: three bundles
 -------------------------
-Every kernel takes the same three typed tuples instead of long argument lists:
+Every kernel (and the drivers of :mod:`saem_repro.sampling.drivers`) takes the same three typed tuples instead of long argument lists:
 
 * :class:`ModelTables` -- the model's packed alias tables (start, transitions ``P``,
   observations ``O``, first observation ``Z0``), its rewards and a ``layout`` vector of
@@ -23,13 +23,13 @@ Every kernel takes the same three typed tuples instead of long argument lists:
 * :class:`VariantParams` -- the variant code, ``log`` of the length parameter, the weight
   ratio ``gamma/delta`` and the horizon.
 
-How a policy representation plugs in: ``PolicyTables.layout[PL_KIND]`` selects how a step
-turns the next state into the next (policy input, action); the two places are
-the end of :func:`_step` (every step ``t < T``) and :func:`_first_input` (step 0). A new
-representation (e.g. a finite-state controller's node tables) adds a ``POLICY_*`` code,
-its rows to the same ``entries`` block and offsets to ``layout``, a builder next to
-:func:`policy_tables`, and a branch in those two functions; its controller state
-travels in the lane tuple's ``x`` (the policy input that the statistic counts).
+How a policy representation plugs in: ``PolicyTables.layout[PL_KIND]`` names it. A kind
+brings a builder of its tables (next to :func:`policy_tables`), a step, a service and an
+idle lane for :func:`make_lanes` (the one lock-step loop), a block runner and its
+accumulator layout; :mod:`saem_repro.sampling.drivers` dispatches on the kind. The
+finite-state controller (:mod:`saem_repro.sampling.fsc_kernels`) is the example: its
+lanes carry the node, its blocks reuse :func:`block_plan`, :func:`block_range` and
+:func:`finish_events`.
 
 Packed alias tables
 -------------------
@@ -376,26 +376,40 @@ def draw_outcome(entries, row_start, width, word):
 # Policy tables (rebuilt for every policy, so compiled)
 # --------------------------------------------------------------------------------------
 @njit(cache=True)
+def _n_positive(row):
+    """Number of positive entries of ``row``."""
+    n = 0
+    for v in row:
+        if v > 0.0:
+            n += 1
+    return n
+
+
+@njit(cache=True)
+def _emit_positive(row, scale, code, probs, outcomes, k):
+    """Append ``scale * row[u]`` with outcome ``code | u`` for every positive ``row[u]`` at
+    ``probs[k:], outcomes[k:]``; returns the new end."""
+    for u in range(row.size):
+        if row[u] > 0.0:
+            probs[k] = scale * row[u]
+            outcomes[k] = code | u
+            k += 1
+    return k
+
+
+@njit(cache=True)
 def dense_rows_csr(rows):
     """CSR ``(indptr, probs, outcomes)`` of the positive entries of each row of ``rows``."""
-    n, c = rows.shape
+    n = rows.shape[0]
     nnz = 0
     for r in range(n):
-        for j in range(c):
-            if rows[r, j] > 0.0:
-                nnz += 1
+        nnz += _n_positive(rows[r])
     indptr = np.empty(n + 1, dtype=np.int64)
     probs = np.empty(nnz)
     outcomes = np.empty(nnz, dtype=np.int64)
-    k = 0
     indptr[0] = 0
     for r in range(n):
-        for j in range(c):
-            if rows[r, j] > 0.0:
-                probs[k] = rows[r, j]
-                outcomes[k] = j
-                k += 1
-        indptr[r + 1] = k
+        indptr[r + 1] = _emit_positive(rows[r], 1.0, 0, probs, outcomes, indptr[r])
     return indptr, probs, outcomes
 
 
@@ -403,14 +417,11 @@ def dense_rows_csr(rows):
 def _joint_csr(obs, pi, shift):
     """CSR rows ``s'`` over ``(o << shift) | u`` with probability ``obs[s', o] pi[o, u]``."""
     n_states, n_obs = obs.shape
-    n_actions = pi.shape[1]
     nnz = 0
     for s in range(n_states):
         for o in range(n_obs):
             if obs[s, o] > 0.0:
-                for u in range(n_actions):
-                    if pi[o, u] > 0.0:
-                        nnz += 1
+                nnz += _n_positive(pi[o])
     indptr = np.empty(n_states + 1, dtype=np.int64)
     probs = np.empty(nnz)
     outcomes = np.empty(nnz, dtype=np.int64)
@@ -419,11 +430,7 @@ def _joint_csr(obs, pi, shift):
     for s in range(n_states):
         for o in range(n_obs):
             if obs[s, o] > 0.0:
-                for u in range(n_actions):
-                    if pi[o, u] > 0.0:
-                        probs[k] = obs[s, o] * pi[o, u]
-                        outcomes[k] = (o << shift) | u
-                        k += 1
+                k = _emit_positive(pi[o], obs[s, o], o << shift, probs, outcomes, k)
         indptr[s + 1] = k
     return indptr, probs, outcomes
 
@@ -564,24 +571,32 @@ def _idle():
     return (np.int64(-1), np.int64(1), np.int64(0), z, z, z, 1.0, z, z, z, z, z)
 
 
-@njit(cache=True, _nrt=False)
-def _finish(code, lane, xu_buf, w_buf, acc):
-    """Add a finished trajectory into ``acc`` (eq. 38 / eqs. 33-34 / eqs. 15-16)."""
-    T = lane[2]
-    base = lane[7]
+@njit(cache=True, _nrt=False, inline="always")
+def finish_events(code, T, base, buf, w_buf, acc, offset, t_min):
+    """Add the events ``buf[base + t]``, ``t_min <= t <= T``, of a finished trajectory at
+    ``acc[offset + event]``: eq. 38's ``G_t / (T + 1)`` with ``G_t = sum_{s >= t} w_s``
+    (eqs. 33-34 likewise), or the terminal reward ``r_T`` for :data:`VARIANT_TERMINAL`
+    (eqs. 15-16: it weights every visit). Returns the weight of step 0."""
     if code == VARIANT_TERMINAL:
-        # Eqs. 15-16: the terminal reward weights every visit of the trajectory.
         r_last = w_buf[base + np.uint64(T)]
-        for t in range(T + 1):
-            acc[np.uint64(xu_buf[base + np.uint64(t)])] += r_last
-    else:
-        # Reverse-cumulative form of sum_t w_t c_t^{xu}: visit s gets G_s.
-        inv_len = 1.0 / (T + 1)
-        g = 0.0
-        for t in range(T, -1, -1):
-            p = base + np.uint64(t)
-            g += w_buf[p]
-            acc[np.uint64(xu_buf[p])] += g * inv_len
+        for t in range(t_min, T + 1):
+            acc[offset + np.uint64(buf[base + np.uint64(t)])] += r_last
+        return r_last
+    # Reverse-cumulative form of sum_t w_t c_t^{xu}: visit s gets G_s.
+    inv_len = 1.0 / (T + 1)
+    g = 0.0
+    for t in range(T, -1, -1):
+        p = base + np.uint64(t)
+        g += w_buf[p]
+        if t >= t_min:
+            acc[offset + np.uint64(buf[p])] += g * inv_len
+    return g * inv_len
+
+
+@njit(cache=True, _nrt=False, inline="always")
+def _finish(code, lane, xu_buf, w_buf, acc):
+    """Add a finished trajectory's visits ``(x_t << shift) | u_t`` into ``acc``."""
+    finish_events(code, lane[2], lane[7], xu_buf, w_buf, acc, _U0, 0)
 
 
 @njit(cache=True, _nrt=False, inline="always")
@@ -624,6 +639,20 @@ def _block_lengths(key, lo, hi, var):
         states[j, 2] = r2
         states[j, 3] = r3
     return lens, states
+
+
+@njit(cache=True)
+def block_plan(key, lo, hi, var):
+    """``(lens, states, n_steps, cap)`` of trajectories ``lo..hi-1``: their lengths and
+    RNG states after the length draw (:func:`_block_lengths`), their total number of steps
+    and the longest one's (a lane buffer's capacity)."""
+    lens, states = _block_lengths(key, lo, hi, var)
+    n_steps = 0
+    cap = 1
+    for j in range(lens.size):
+        n_steps += lens[j] + 1
+        cap = max(cap, lens[j] + 1)
+    return lens, states, n_steps, cap
 
 
 def make_lanes(step, service, idle):
@@ -693,40 +722,20 @@ def _run_block(model, pol, var, key, lo, hi, offsets, accumulate, xu_out, w_out,
     added into ``acc``; otherwise trajectory ``i`` is written to ``xu_out, w_out`` at
     ``offsets[i]`` (the trajectories kernel).
     """
-    lens, states = _block_lengths(key, lo, hi, var)
-    n_steps = 0
-    cap = 1
-    for j in range(lens.size):
-        n_steps += lens[j] + 1
-        cap = max(cap, lens[j] + 1)
+    lens, states, n_steps, cap = block_plan(key, lo, hi, var)
     if accumulate:
         xu = np.empty(LANES * cap, dtype=np.int32)
         wb = np.empty(LANES * cap)
     else:
         xu = xu_out
         wb = w_out
-    _lanes(
-        model.entries,
-        model.rewards,
-        pol.entries,
-        _geometry(model, pol),
-        var.code,
-        var.ratio,
-        lens,
-        states,
-        lo,
-        cap,
-        offsets,
-        accumulate,
-        (xu, wb),
-        acc,
-        offsets,
-    )
+    tables = (model.entries, model.rewards, pol.entries, _geometry(model, pol), var.code, var.ratio)
+    _lanes(*tables, lens, states, lo, cap, offsets, accumulate, (xu, wb), acc, offsets)
     return n_steps
 
 
 # --------------------------------------------------------------------------------------
-# Drivers
+# Blocks (the drivers are in saem_repro.sampling.drivers)
 # --------------------------------------------------------------------------------------
 @njit(cache=True)
 def _n_blocks(m):
@@ -734,10 +743,15 @@ def _n_blocks(m):
 
 
 @njit(cache=True)
+def block_range(m, b, n_blocks):
+    """``(lo, hi)``: block ``b`` of ``n_blocks`` holds trajectories ``lo..hi-1`` of ``m``."""
+    return (b * m) // n_blocks, ((b + 1) * m) // n_blocks
+
+
+@njit(cache=True)
 def _statistic_block(model, pol, var, key, m, b, n_blocks, acc, steps):
     """Block ``b`` of the statistic (the body both drivers share)."""
-    lo = (b * m) // n_blocks
-    hi = ((b + 1) * m) // n_blocks
+    lo, hi = block_range(m, b, n_blocks)
     dummy_xu = np.empty(0, dtype=np.int32)
     dummy_w = np.empty(0)
     dummy_off = np.empty(0, dtype=np.int64)
@@ -770,36 +784,6 @@ def _acc_size(pol):
 
 
 @njit(cache=True)
-def block_buffers(m, acc_size):
-    """``(n_blocks, acc, steps)`` of a driver: the block count for ``m`` trajectories, one
-    zeroed accumulator row of ``acc_size`` per block and one step count per block."""
-    n_blocks = _n_blocks(m)
-    return n_blocks, np.zeros((n_blocks, acc_size)), np.zeros(n_blocks, dtype=np.int64)
-
-
-@njit(cache=True)
-def statistic_serial(model, pol, var, key, m):
-    """``(S, env_steps)`` of eq. 38 on the calling thread (flat ``S``, divided by ``m``).
-
-    The same blocks in the same order as :func:`statistic_parallel`, hence bit-identical
-    output, without the thread pool's start-up cost (which dominates for small ``m``).
-    """
-    n_blocks, acc, steps = block_buffers(m, _acc_size(pol))
-    for b in range(n_blocks):
-        _statistic_block(model, pol, var, key, m, b, n_blocks, acc, steps)
-    return _reduce(pol, model.layout[ML_ACTIONS], acc, steps, m)
-
-
-@njit(parallel=True, cache=True)
-def statistic_parallel(model, pol, var, key, m):
-    """:func:`statistic_serial` with the blocks spread over Numba's threads."""
-    n_blocks, acc, steps = block_buffers(m, _acc_size(pol))
-    for b in prange(n_blocks):
-        _statistic_block(model, pol, var, key, m, b, n_blocks, acc, steps)
-    return _reduce(pol, model.layout[ML_ACTIONS], acc, steps, m)
-
-
-@njit(cache=True)
 def lengths(key, m, var):
     """``T_i`` for trajectories ``0..m-1``: the first draw of each stream (see above)."""
     lens, _ = _block_lengths(key, 0, m, var)
@@ -809,16 +793,15 @@ def lengths(key, m, var):
 @njit(parallel=True, cache=True)
 def trajectories(model, pol, var, key, m, offsets):
     """Flat ``(xu, r)`` of all trajectories, trajectory ``i`` at ``offsets[i]:offsets[i+1]``,
-    ``xu = (x << shift) | u``. The streams of :func:`statistic_serial`; pass ``var`` with
-    ``ratio = 1`` for raw rewards."""
+    ``xu = (x << shift) | u``. The streams of
+    :func:`saem_repro.sampling.drivers.statistic_serial`; pass ``var`` with ``ratio = 1``
+    for raw rewards."""
     xu = np.empty(offsets[m], dtype=np.int32)
     r = np.empty(offsets[m])
     n_blocks = _n_blocks(m)
-    dummy = np.empty(0)
     for b in prange(n_blocks):
-        lo = (b * m) // n_blocks
-        hi = ((b + 1) * m) // n_blocks
-        _run_block(model, pol, var, key, lo, hi, offsets, False, xu, r, dummy)
+        lo, hi = block_range(m, b, n_blocks)
+        _run_block(model, pol, var, key, lo, hi, offsets, False, xu, r, np.empty(0))
     return xu, r
 
 
@@ -847,14 +830,12 @@ def uniforms(key, i, n):
 # Iteration keys: numpy.random.SeedSequence(entropy=seed, spawn_key=(k,)), compiled
 # --------------------------------------------------------------------------------------
 # Numba widens 32-bit integer arithmetic to 64 bits, so every step is masked explicitly.
+# numpy's constants (INIT_A, MULT_A, INIT_B, MULT_B, MIX_MULT_L, MIX_MULT_R, XSHIFT):
 _M32 = np.uint64(0xFFFFFFFF)
-_SS_INIT_A = np.uint64(0x43B0D7E5)
-_SS_MULT_A = np.uint64(0x931E8875)
-_SS_INIT_B = np.uint64(0x8B51F9DD)
-_SS_MULT_B = np.uint64(0x58F38DED)
-_SS_MIX_L = np.uint64(0xCA01F9DD)
-_SS_MIX_R = np.uint64(0x4973F715)
-_SS_SHIFT = np.uint64(16)
+_SS_INIT_A, _SS_MULT_A, _SS_INIT_B, _SS_MULT_B = (
+    np.uint64(c) for c in (0x43B0D7E5, 0x931E8875, 0x8B51F9DD, 0x58F38DED)
+)
+_SS_MIX_L, _SS_MIX_R, _SS_SHIFT = np.uint64(0xCA01F9DD), np.uint64(0x4973F715), np.uint64(16)
 
 
 @njit(cache=True)

@@ -29,7 +29,7 @@ import numpy as np
 from saem_repro.errors import check_int, check_real
 from saem_repro.models.tabular import TabularModel, require_discounted
 from saem_repro.policies.tabular import check_memoryless_policy
-from saem_repro.sampling import kernels
+from saem_repro.sampling import drivers, kernels
 
 VARIANTS = {
     "infinite": kernels.VARIANT_INFINITE,
@@ -269,7 +269,7 @@ class SaemSampler:
         # Threads only pay off once a call carries enough work (see PARALLEL_MIN_STEPS).
         if parallel is None:
             parallel = self.expected_steps(m) >= PARALLEL_MIN_STEPS and numba.get_num_threads() > 1
-        kernel = kernels.statistic_parallel if parallel else kernels.statistic_serial
+        kernel = drivers.statistic_parallel if parallel else drivers.statistic_serial
         S, steps = kernel(self.model_tables, pol, self.variant_params, self._key(key), m)
         return StatisticResult(
             S=S.reshape(self.n_inputs, self.n_actions), env_steps=int(steps), n_trajectories=m
