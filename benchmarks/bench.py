@@ -971,7 +971,7 @@ def bench_evaluation(rows: Rows, cfg: Config, models: dict) -> None:
 JIT_PROBE = textwrap.dedent("""
     import json, time
     t0 = time.perf_counter()
-    from saem_repro.sampling import kernels
+    from saem_repro.sampling import drivers, kernels
     from saem_repro.models import hallway
     from saem_repro.sampling.sampler import SaemSampler
     t_import = time.perf_counter() - t0
@@ -996,8 +996,8 @@ JIT_PROBE = textwrap.dedent("""
     sampler.sample_trajectories(pol, 10, 1)
     t_traj = time.perf_counter() - t0
     per_kernel = {}
-    for name in dir(kernels):
-        disp = getattr(kernels, name)
+    for module, name in [(m, n) for m in (kernels, drivers) for n in dir(m)]:
+        disp = getattr(module, name)
         stats = getattr(disp, "stats", None)
         if stats is None or not hasattr(disp, "overloads"):
             continue
@@ -1005,7 +1005,7 @@ JIT_PROBE = textwrap.dedent("""
         for ol in disp.overloads.values():
             timers = (getattr(ol, "metadata", None) or {}).get("timers") or {}
             compile_s += timers.get("compiler_lock", 0.0)
-        per_kernel[name] = {"hits": sum(stats.cache_hits.values()),
+        per_kernel[f"{module.__name__.rsplit('.', 1)[1]}.{name}"] = {"hits": sum(stats.cache_hits.values()),
                             "misses": sum(stats.cache_misses.values()),
                             "compile_s": compile_s}
     print(json.dumps({"import_s": t_import, "build_s": t_build, "first_statistic_s": t_first,
@@ -1068,7 +1068,7 @@ def bench_jit(rows: Rows, cfg: Config) -> None:
             for name, k in res["kernels"].items():
                 if k["hits"] + k["misses"] == 0:
                     continue  # not used by the probe
-                impl = f"kernels.{name}"
+                impl = name
                 add(impl, "cache_hits", k["hits"], "count")
                 add(impl, "cache_misses", k["misses"], "count", target="==0" if phase == "cached" else "")
                 if phase == "cold":

@@ -3,8 +3,9 @@ policy kind.
 
 A call splits ``m`` trajectories into the fixed blocks of
 :mod:`saem_repro.sampling.kernels`, runs each block with the kernel of the policy's kind
-(``pol.layout[PL_KIND]``: :data:`~saem_repro.sampling.kernels.POLICY_MEMORYLESS` or
-:data:`~saem_repro.sampling.kernels.POLICY_FSC`, whose blocks live in
+(by the bundle's type, when the driver is compiled: a
+:class:`~saem_repro.sampling.kernels.PolicyTables` runs the memoryless blocks, a
+:class:`~saem_repro.sampling.kernels.FscTables` those of
 :mod:`saem_repro.sampling.fsc_kernels`) into its own accumulator row, and sums the rows
 in block order. :func:`statistic_serial` runs the blocks on the calling thread,
 :func:`statistic_parallel` spreads them over Numba's threads; the two are bit-identical.
@@ -13,18 +14,67 @@ in block order. :func:`statistic_serial` runs the blocks on the calling thread,
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
+from numba.extending import overload
 
 from saem_repro.sampling import fsc_kernels
 from saem_repro.sampling.kernels import (
     ML_ACTIONS,
-    PL_KIND,
-    POLICY_FSC,
+    FscTables,
     _acc_size,
     _n_blocks,
     _reduce,
     _statistic_block,
 )
+
+
+def _is_controller(pol) -> bool:
+    """Typing-time test: is ``pol`` (a Numba type) a controller's bundle?"""
+    return isinstance(pol, types.BaseNamedTuple) and pol.instance_class is FscTables
+
+
+def _acc_size_of(pol):
+    """Length of a block's accumulator row for ``pol`` (implemented per kind below)."""
+    raise NotImplementedError  # only compiled, through the overload
+
+
+def _block(model, pol, var, key, m, b, n_blocks, acc, steps):
+    """Block ``b`` of ``n_blocks`` into ``acc[b]``, ``steps[b]``, by the policy's kind."""
+    raise NotImplementedError
+
+
+def _sum_blocks(model, pol, acc, steps, m):
+    """``(S_flat, env_steps)``: the accumulators summed in block order, divided by ``m``."""
+    raise NotImplementedError
+
+
+# The kind is chosen when a driver is compiled (by the bundle's type), so a memoryless
+# run compiles no controller code (that doubled the first call's compile time).
+@overload(_acc_size_of, jit_options={"cache": True})
+def _ol_acc_size_of(pol):
+    if _is_controller(pol):
+        return lambda pol: fsc_kernels._fsc_acc_size(pol)
+    return lambda pol: _acc_size(pol)
+
+
+@overload(_block, jit_options={"cache": True})
+def _ol_block(model, pol, var, key, m, b, n_blocks, acc, steps):
+    if _is_controller(pol):
+        return lambda model, pol, var, key, m, b, n_blocks, acc, steps: fsc_kernels._fsc_block(
+            model, pol, var, key, m, b, n_blocks, acc, steps
+        )
+    return lambda model, pol, var, key, m, b, n_blocks, acc, steps: _statistic_block(
+        model, pol, var, key, m, b, n_blocks, acc, steps
+    )
+
+
+@overload(_sum_blocks, jit_options={"cache": True})
+def _ol_sum_blocks(model, pol, acc, steps, m):
+    if _is_controller(pol):
+        return lambda model, pol, acc, steps, m: fsc_kernels._fsc_reduce(
+            pol, model.layout[ML_ACTIONS], acc, steps, m
+        )
+    return lambda model, pol, acc, steps, m: _reduce(pol, model.layout[ML_ACTIONS], acc, steps, m)
 
 
 @njit(cache=True)
@@ -33,25 +83,7 @@ def _buffers(pol, m):
     accumulator row per block (its length set by the policy kind) and one step count per
     block."""
     n_blocks = _n_blocks(m)
-    size = fsc_kernels._fsc_acc_size(pol) if pol.layout[PL_KIND] == POLICY_FSC else _acc_size(pol)
-    return n_blocks, np.zeros((n_blocks, size)), np.zeros(n_blocks, dtype=np.int64)
-
-
-@njit(cache=True)
-def _block(model, pol, var, key, m, b, n_blocks, acc, steps):
-    """Block ``b`` of ``n_blocks`` into ``acc[b]``, ``steps[b]``, by the policy's kind."""
-    if pol.layout[PL_KIND] == POLICY_FSC:
-        fsc_kernels._fsc_block(model, pol, var, key, m, b, n_blocks, acc, steps)
-    else:
-        _statistic_block(model, pol, var, key, m, b, n_blocks, acc, steps)
-
-
-@njit(cache=True)
-def _sum_blocks(model, pol, acc, steps, m):
-    """``(S_flat, env_steps)``: the accumulators summed in block order, divided by ``m``."""
-    if pol.layout[PL_KIND] == POLICY_FSC:
-        return fsc_kernels._fsc_reduce(pol, model.layout[ML_ACTIONS], acc, steps, m)
-    return _reduce(pol, model.layout[ML_ACTIONS], acc, steps, m)
+    return n_blocks, np.zeros((n_blocks, _acc_size_of(pol))), np.zeros(n_blocks, dtype=np.int64)
 
 
 @njit(cache=True)

@@ -17,7 +17,7 @@ Each event at step ``s`` receives ``G_s = sum_{t >= s} w_t`` (one backward pass)
 in :mod:`saem_repro.sampling.kernels`; the terminal variant weights every event by ``r_T``.
 
 This is the kernels' policy plug-in for :data:`~saem_repro.sampling.kernels.POLICY_FSC`:
-the same bundles (the controller's rows in a :class:`~saem_repro.sampling.kernels.PolicyTables`
+the same bundles (the controller's rows in a :class:`~saem_repro.sampling.kernels.FscTables`
 built by :func:`fsc_policy_tables`), streams, blocks, lanes and block-order reduction,
 with the step's "next (input, action)" part replaced by the controller's. Words of one
 trajectory, in order: ``T`` (not finite), ``x_0``, ``o_0`` (POMDP), ``n_0`` (only if
@@ -54,7 +54,7 @@ from saem_repro.sampling.kernels import (
     PL_SHIFT,
     PL_SIZE,
     POLICY_FSC,
-    PolicyTables,
+    FscTables,
     _draw,
     _geometry,
     _joint_csr,
@@ -74,7 +74,7 @@ _U1 = np.uint64(1)
 
 @njit(cache=True)
 def fsc_policy_tables(action, node, initial, obs_kind, obs, shift):
-    """The :class:`PolicyTables` of a controller: ``action`` ``(N, O, A)`` rows ``n*O + o``
+    """The :class:`~saem_repro.sampling.kernels.FscTables` of a controller: ``action`` ``(N, O, A)`` rows ``n*O + o``
     first (then, for ``N = 1`` on an :data:`OBS_JOINT` model, the memoryless kernel's joint
     rows), then ``node`` ``(N, O, N)`` rows ``n*O + o'`` and ``initial`` ``(O, N)`` rows ``o``
     (``N > 1`` only). Laws validated by the caller."""
@@ -124,7 +124,7 @@ def fsc_policy_tables(action, node, initial, obs_kind, obs, shift):
     layout[PL_IOTA_W] = w_q
     layout[PL_NODES] = n_nodes
     layout[PL_OBS] = n_obs
-    return PolicyTables(entries, layout)
+    return FscTables(entries, layout)
 
 
 @njit(cache=True, _nrt=False)

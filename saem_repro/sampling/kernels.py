@@ -132,6 +132,16 @@ class PolicyTables(NamedTuple):
     layout: np.ndarray
 
 
+class FscTables(NamedTuple):
+    """A finite-state controller's bundle (:func:`saem_repro.sampling.fsc_kernels.fsc_policy_tables`):
+    the fields of :class:`PolicyTables`, as its own type so that the drivers
+    (:mod:`saem_repro.sampling.drivers`) choose the controller's kernel when they are
+    compiled, and a memoryless run never compiles the controller's code."""
+
+    entries: np.ndarray
+    layout: np.ndarray
+
+
 class VariantParams(NamedTuple):
     """The variant bundle: ``code`` (``VARIANT_*``), ``log_length`` (``log`` of the
     geometric length parameter), ``ratio`` (``b(t+1)/b(t)``) and ``horizon`` (finite)."""
