@@ -325,42 +325,14 @@ def bench_throughput(rows: Rows, cfg: Config, models: dict) -> None:
             rates = [steps / (a + s) for a, s, steps in samples]
             b = max(rates)
             best[("reference", 1)] = b
-            rows.add(
-                "throughput",
-                env,
-                m,
-                "reference",
-                1,
-                "steps_per_s_best",
-                b,
-                "steps/s",
-                extrapolated=extrap,
-                note=note,
-            )
-            rows.add(
-                "throughput",
-                env,
-                m,
-                "reference",
-                1,
-                "steps_per_s_median",
-                statistics.median(rates),
-                "steps/s",
-                extrapolated=extrap,
-                note=note,
-            )
-            rows.add(
-                "throughput",
-                env,
-                m,
-                "reference",
-                1,
-                "ns_per_step_best",
-                1e9 / b,
-                "ns",
-                extrapolated=extrap,
-                note=note,
-            )
+            for metric, value, unit in (
+                ("steps_per_s_best", b, "steps/s"),
+                ("steps_per_s_median", statistics.median(rates), "steps/s"),
+                ("ns_per_step_best", 1e9 / b, "ns"),
+            ):
+                rows.add(
+                    "throughput", env, m, "reference", 1, metric, value, unit, extrapolated=extrap, note=note
+                )
             a, s, steps = samples[int(np.argmax(rates))]
             rows.add(
                 "throughput",
