@@ -8,6 +8,7 @@ properties:
   delta: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
   init: {type: string}
   prior: {type: number, minimum: 0}
+  prior_by_nodes: {type: object, additionalProperties: {type: number, minimum: 0}}
   prior_until: {type: [number, "null"], exclusiveMinimum: 0, maximum: 1}
   restarts: {type: integer, minimum: 1}
   select_at: {type: number, exclusiveMinimum: 0, maximum: 1}

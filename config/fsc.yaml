@@ -11,6 +11,7 @@ init: "dirichlet:1"   # symmetry breaking of the main grid (ablation below)
 # node transitions alive while the laws are still being learnt (pi ∝ Q alone shrinks them by
 # 1 - alpha per iteration), then lets the controller become deterministic.
 prior: 1.0e-5
+prior_by_nodes: {16: 3.0e-6}   # N = 16 spreads Q over 4x more nodes (1e-5: 0.699, 3e-6: 0.724, 400 iterations)
 prior_until: 0.5
 restarts: 1           # > 1: restarts scored by a sampled return at select_at (ablation below)
 select_at: 0.25
@@ -39,3 +40,4 @@ extra:                # further cells at N = 4: what each choice does
      variants: [{prior: 0}]}
   - {env: hallway, nodes: [4], m: 1000, iterations: 800, seeds: 10,
      variants: [{init: "uniform"}, {init: "split:1"}, {init: "dirichlet-all:1"}, {restarts: 4}]}
+  - {env: hallway, nodes: [4], m: 1000, iterations: 1600, seeds: 10, variants: [{}]}   # twice the steps

@@ -217,15 +217,6 @@ def markdown(table: pd.DataFrame, gradient: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-def _select(runs: pd.DataFrame, **values) -> pd.DataFrame:
-    """The rows whose columns equal the given values (``None``: any; a missing column: any)."""
-    keep = np.ones(len(runs), dtype=bool)
-    for col, val in values.items():
-        if val is not None and col in runs:
-            keep &= (runs[col] == val).to_numpy()
-    return runs[keep]
-
-
 def plot_fsc(
     runs: pd.DataFrame,
     gradient: pd.DataFrame,
@@ -351,9 +342,9 @@ def main(argv: list[str] | None = None) -> int:
     rep.add_argument("--csv", required=True)
     rep.add_argument("--md", required=True)
     rep.add_argument("--figure", required=True, help="figure stem (writes .png and .pdf per env)")
-    rep.add_argument("--init", default=None, help="init drawn in the figure (default: all)")
-    rep.add_argument("--prior", type=float, default=None, help="prior drawn in the figure (default: all)")
-    rep.add_argument("--restarts", type=int, default=None, help="restarts drawn in the figure (default: all)")
+    rep.add_argument(
+        "--figure-runs", nargs="+", default=None, help="runs drawn in the figure (default: --runs)"
+    )
     w = sub.add_parser("warm-jit")
     w.add_argument("--out", required=True)
     try:
@@ -397,16 +388,19 @@ def main(argv: list[str] | None = None) -> int:
             from saem_repro.analysis.plotting import save_figure
 
             runs = pd.concat([pd.read_parquet(f) for f in args.runs], ignore_index=True)
+            drawn = (
+                runs
+                if args.figure_runs is None
+                else pd.concat([pd.read_parquet(f) for f in args.figure_runs], ignore_index=True)
+            )
             grad = pd.concat([pd.read_csv(f) for f in args.gradient], ignore_index=True)
             table = summarise(runs, grad)
             write_csv(table, args.csv)
             write_text_atomic(args.md, markdown(table, grad))
-            for env in sorted(runs["env"].unique()):
+            for env in sorted(drawn["env"].unique()):
                 stem = Path(f"{args.figure}_{env}")
-                # The main grid: the most common iteration count of each m.
-                main = _select(
-                    runs[runs["env"] == env], init=args.init, prior=args.prior, restarts=args.restarts
-                )
+                # The drawn runs (the main grid): the most common iteration count of each m.
+                main = drawn[drawn["env"] == env]
                 its = main.groupby("m")["iterations"].agg(lambda v: v.value_counts().idxmax()).to_dict()
                 save_figure(plot_fsc(main, grad, env, None, its), stem)
     except (ValueError, OSError) as exc:

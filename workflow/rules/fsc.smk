@@ -88,17 +88,18 @@ rule fsc:
     input:
         runs=[f"results/fsc/runs/{e}/{i}/N{n}/m{m}_k{k}.parquet" for e, i, n, m, k in sorted(FSC_CELLS)],
         gradient=[f"results/fsc/gradient/{e}/N{n}.csv" for e, n in FSC_GRADIENT],
+        main=[
+            f"results/fsc/runs/{e}/{i}/N{n}/m{m}_k{k}.parquet"
+            for e, i, n, m, k in sorted(FSC_CELLS)
+            if i == FSC_MAIN_SLUG and k == FSC_ENVS[e]["iterations"].get(m)
+        ],
     output:
         csv="results/fsc.csv",
         md="results/fsc.md",
         figures=expand("figures/fsc_{fenv}.{ext}", fenv=list(FSC_ENVS), ext=("pdf", "png")),
     log:
         "logs/fsc/report.log",
-    params:
-        init=FSC_MAIN["init"],
-        prior=FSC_MAIN["prior"],
-        restarts=FSC_MAIN["restarts"],
     shell:
         "python -m saem_repro.analysis.fsc_experiment report --runs {input.runs}"
         " --gradient {input.gradient} --csv {output.csv} --md {output.md} --figure figures/fsc"
-        " --init '{params.init}' --prior {params.prior} --restarts {params.restarts} > {log} 2>&1"
+        " --figure-runs {input.main} > {log} 2>&1"

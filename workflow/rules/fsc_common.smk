@@ -37,6 +37,7 @@ FSC_SETTING_KEYS = ("init", "prior", "prior_until", "restarts", "select_at")
 FSC_MAIN = {
     "init": FSC["init"],
     "prior": float(FSC.get("prior", 0.0)),
+    "prior_by_nodes": {int(n): float(p) for n, p in FSC.get("prior_by_nodes", {}).items()},
     "prior_until": FSC.get("prior_until"),
     "restarts": int(FSC.get("restarts", 1)),
     "select_at": float(FSC.get("select_at", 0.25)),
@@ -49,6 +50,8 @@ def _slug(settings):
     s = settings["init"].replace(":", "_")
     if settings["prior"] > 0:
         s += f"-p{settings['prior']:g}" + (f"u{settings['prior_until']:g}" if settings["prior_until"] else "")
+        by = settings.get("prior_by_nodes") or {}
+        s += "".join(f"n{n}p{p:g}" for n, p in sorted(by.items()))
     if settings["restarts"] > 1:
         s += f"-r{settings['restarts']}s{settings['select_at']:g}"
     FSC_SLUG[s] = settings
@@ -68,7 +71,8 @@ def _fsc_cells():
         if group["env"] not in FSC_ENVS:
             continue
         for variant in group["variants"]:
-            slug = _slug({**FSC_MAIN, **variant})
+            # A variant that sets its own prior also drops the main grid's per-N priors.
+            slug = _slug({**FSC_MAIN, **variant, **({"prior_by_nodes": {}} if "prior" in variant else {})})
             for n in group["nodes"]:
                 key = (group["env"], slug, n, group["m"], group["iterations"])
                 cells[key] = max(cells.get(key, 0), group["seeds"])
@@ -76,14 +80,19 @@ def _fsc_cells():
 
 
 FSC_CELLS = _fsc_cells()
+FSC_MAIN_SLUG = _slug(FSC_MAIN)
 FSC_GRADIENT = sorted({(env, n) for env, spec in FSC_ENVS.items() for n in spec["nodes"]})
 
 
 def _fsc_setting(key):
-    """Snakemake params function: ``key`` of the cell's settings (``-`` for no annealing)."""
+    """Snakemake params function: ``key`` of the cell's settings (``-`` for no annealing);
+    the prior of the main grid's settings may be given per N (``prior_by_nodes``)."""
 
     def get(w):
-        v = FSC_SLUG[w.init][key]
+        settings = FSC_SLUG[w.init]
+        v = settings[key]
+        if key == "prior" and settings.get("prior_by_nodes"):
+            v = settings["prior_by_nodes"].get(int(w.n), v)
         return "-" if v is None else v
 
     return get
