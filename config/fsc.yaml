@@ -33,8 +33,14 @@ gradient:             # exact-gradient reference (Adam on softmax logits)
   restarts: 4
   steps: 2000
   lr: 0.1
-  by_nodes:           # one step costs about 1 ms at N = 2, 4 ms at N = 8, 20 ms at N = 16
-    16: {restarts: 2, steps: 1500}
+  # Restart j always starts from the same logits (rng [0, N, j]) whatever the count, so
+  # dropping restarts that are never the best keeps the reference value: N = 1 (all four reach
+  # 0.61603), N = 8 (restart 1 is the best on Hallway and Hallway2), N = 16 (restart 0; 1: 0.854).
+  # One step costs about 1.5 ms at N = 2, 6 ms at N = 8, 20-40 ms at N = 16 (Hallway2 about 2x).
+  by_nodes:
+    1: {restarts: 1}
+    8: {restarts: 2}
+    16: {restarts: 1, steps: 1500}
 extra:                # further cells at N = 4: what each choice does
   - {env: hallway, nodes: [4], m: 1000, iterations: 800, seeds: 20,
      variants: [{prior: 0}]}

@@ -32,6 +32,22 @@ the nodes. ``init`` chooses how to break the symmetry:
   fractions make the copy a node reaches depend on the history, which is what lets the
   copies' action laws specialise.
 
+MAP M-step (``prior``). With ``pi ∝ Q`` and a constant step size, an action (or node
+transition) that is not sampled in an iteration loses a fraction ``alpha`` of its weight, so
+most rows turn deterministic within a few dozen iterations, long before the node laws
+have settled (87-99 % of rows above 0.99 on Hallway). ``prior = c > 0`` replaces eq. 40 by
+the MAP estimate under a symmetric Dirichlet(``1 + c``) prior on every row, ``pi ∝ Q + c``
+(``eta`` and ``iota`` likewise): the maximiser of ``F_k + c sum log pi + ...``, i.e. EM for
+the posterior mode instead of the likelihood. ``Q`` is a per-trajectory weighted count
+(Hallway's row masses are about 1e-4 .. 3e-2), so ``c`` is on that scale. ``prior_until =
+K`` anneals ``c`` linearly to 0 at iteration ``K + 1``, after which the M-step is eq. 40 again
+and the controller can become deterministic. (``q0`` is different: it only sets ``Q_0``, whose
+weight decays like ``(1 - alpha)^k``.)
+
+Restarts (``restarts = R``). ``R`` independent runs to iteration ``select_at``; each is then
+scored by a Monte-Carlo return on fresh trajectories (sampled rewards only -- the learner
+never calls the exact evaluator to choose) and only the best continues.
+
 Random initial laws are drawn from ``numpy.random.default_rng([seed, 0xF5C, N])``, a
 stream disjoint from the sampling keys. With ``N = 1`` and ``init="uniform"`` the run is
 the memoryless :func:`saem_repro.learners.saem.run_saem` bit for bit (same keys, same
