@@ -207,7 +207,12 @@ def markdown(table: pd.DataFrame, gradient: pd.DataFrame) -> str:
         "action / node-transition rows of the final controllers with one entry above 0.99, and the best "
         "of the exact-gradient restarts for the same N.",
         "",
-        shown.to_markdown(index=False, floatfmt=".3f"),
+        # tabulate would parse "1e-05" back into a number and print it as 0.000.
+        shown.to_markdown(
+            index=False,
+            floatfmt=".3f",
+            disable_numparse=[i for i, c in enumerate(shown.columns) if c in ("prior", "prior_until")],
+        ),
         "",
         "## Exact-gradient restarts",
         "",
