@@ -769,6 +769,28 @@ def test_compiled_saem_loop_equals_the_python_loop(name, m, schedule, kwargs, ev
     assert list(table.index) == sorted({0, iterations, *range(0, iterations + 1, eval_every)})
 
 
+def test_run_saem_is_the_same_on_one_and_two_threads():
+    """A run large enough for the threaded driver (>= PARALLEL_MIN_STEPS expected steps per
+    iteration) gives the same policies and step counts on one thread as on two."""
+    from saem_repro.learners.saem import run_saem
+    from saem_repro.sampling.sampler import PARALLEL_MIN_STEPS, SaemSampler
+
+    model = MODELS["hallway"]
+    assert SaemSampler(model, delta=0.99).expected_steps(300) >= PARALLEL_MIN_STEPS
+    runs = {}
+    before = numba.get_num_threads()
+    try:
+        for threads in sorted({1, min(2, numba.config.NUMBA_NUM_THREADS)}):
+            numba.set_num_threads(threads)
+            runs[threads] = run_saem(model, 300, 6, 3, keep_policies=True, eval_every=6)
+    finally:
+        numba.set_num_threads(before)
+    one = runs[1]
+    for got in runs.values():
+        assert got.policies.tobytes() == one.policies.tobytes()
+        assert list(got.table["env_steps"]) == list(one.table["env_steps"])
+
+
 def test_seed_sequence_key_equals_numpy():
     """The compiled iteration keys are numpy's SeedSequence keys (iteration_key)."""
     rng = np.random.default_rng(0)

@@ -79,21 +79,18 @@ def run_cell(
     every = max(1, iterations // checkpoints)
     tables = []
     for seed in seeds:
+        options = dict(schedule=schedule, delta=delta, init=init, env_name=label, eval_every=every)
         res = run_saem_fsc(
             model,
             n_nodes,
             m,
             iterations,
             seed,
-            schedule=schedule,
-            delta=delta,
-            init=init,
-            env_name=label,
-            eval_every=every,
             prior=prior,
             prior_until=None if prior_until is None else max(1, round(prior_until * iterations)),
             restarts=restarts,
             select_at=max(1, round(select_at * iterations)),
+            **options,
         )
         t = res.table.copy()
         for col, val in (("prior", prior), ("restarts", restarts), ("restart_kept", 0)):

@@ -26,6 +26,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import pandas as pd
 
@@ -35,7 +36,7 @@ from saem_repro.learners.base import FunctionLearner, LearningResult
 from saem_repro.learners.saem_kernels import saem_iterations
 from saem_repro.models.registry import default_delta
 from saem_repro.models.tabular import TabularModel
-from saem_repro.sampling.sampler import SaemSampler
+from saem_repro.sampling.sampler import PARALLEL_MIN_STEPS, SaemSampler, iteration_key
 
 #: Default step-size schedule, chosen by the sweep recorded in paper_notes.md.
 DEFAULT_SCHEDULE = "constant:0.7"
@@ -318,9 +319,12 @@ def run_saem(
     record(0, np.nan)
     # Iterations run compiled (saem_kernels.saem_iterations: sampling, eq. 38, eq. 40 and
     # the policy tables), one call per stretch between two recorded iterates, so
-    # wall_time_s at every row is measured exactly. Always on the calling thread: a
-    # per-iteration call of the threaded kernel from here measured 20x slower than
-    # expected (68 it/s, chain m = 1000, 2 threads; cause not found), serial ~1400 it/s.
+    # wall_time_s at every row is measured exactly. An iteration large enough for threads
+    # (as SaemSampler.statistic decides) runs instead as the same steps in Python around
+    # the threaded driver, bit-identically: the threaded driver called from the compiled
+    # loop crashed Numba (segmentation fault), and at such sizes a Python call per
+    # iteration costs nothing.
+    threaded = sampler.expected_steps(m) >= PARALLEL_MIN_STEPS and numba.get_num_threads() > 1
     step_counts = np.zeros(iterations, dtype=np.int64)
     k = 1
     while k <= iterations:
@@ -328,21 +332,30 @@ def run_saem(
         alphas = np.array([steps(j) for j in range(k, last + 1)])
         kept = np.empty((alphas.size if history is not None else 0, *policy.shape))
         t0 = time.perf_counter()
-        saem_iterations(
-            sampler.model_tables,
-            sampler.variant_params,
-            sampler.obs_kind,
-            sampler._obs,
-            sampler.action_shift,
-            np.uint64(seed),
-            k,
-            alphas,
-            m,
-            q,
-            policy,
-            kept,
-            step_counts[k - 1 : last],
-        )
+        if threaded:
+            for j, alpha in enumerate(alphas):
+                res = sampler.statistic(policy, m, iteration_key(seed, k + j), parallel=True)
+                q[:] = saem_update_q(q, res.S, alpha)
+                policy[:] = policy_from_q(q, policy, res.S)
+                step_counts[k - 1 + j] = res.env_steps
+                if kept.shape[0]:
+                    kept[j] = policy
+        else:
+            saem_iterations(
+                sampler.model_tables,
+                sampler.variant_params,
+                sampler.obs_kind,
+                sampler._obs,
+                sampler.action_shift,
+                np.uint64(seed),
+                k,
+                alphas,
+                m,
+                q,
+                policy,
+                kept,
+                step_counts[k - 1 : last],
+            )
         learn_time += time.perf_counter() - t0
         env_steps += int(step_counts[k - 1 : last].sum())
         if history is not None:

@@ -94,9 +94,11 @@ class FscSampler(SaemSampler):
             S[:a].reshape(N, O, A), S[a:b].reshape(N, O, N), S[b:].reshape(O, N), int(steps), m
         )
 
-    def sample_fsc_trajectories(self, fsc, m: int, key: int) -> list[FscTrajectory]:
-        """The ``m`` trajectories that :meth:`fsc_statistic` uses for the same arguments."""
-        N, pol = self._controller_tables(fsc)
+    def _raw_trajectories(self, fsc, m: int, key: int):
+        """``(lengths, offsets, pi_idx, r)`` of the ``m`` trajectories of :meth:`fsc_statistic`
+        for the same arguments, with raw rewards: trajectory ``i`` at
+        ``offsets[i]:offsets[i+1]``."""
+        _N, pol = self._controller_tables(fsc)
         m = _positive_int("m", m)
         k = self._key(key)
         lengths = kernels.lengths(k, m, self.variant_params)
@@ -105,6 +107,11 @@ class FscSampler(SaemSampler):
         pi_idx, _eta_idx, r, _first = fsc_kernels.fsc_trajectories(
             self.model_tables, pol, self._raw_params, k, m, offsets
         )
+        return lengths, offsets, pi_idx, r
+
+    def sample_fsc_trajectories(self, fsc, m: int, key: int) -> list[FscTrajectory]:
+        """The ``m`` trajectories that :meth:`fsc_statistic` uses for the same arguments."""
+        lengths, offsets, pi_idx, r = self._raw_trajectories(fsc, m, key)
         pi_idx = pi_idx.astype(np.int64)
         actions = pi_idx & ((1 << self.action_shift) - 1)
         nodes, inputs = np.divmod(pi_idx >> self.action_shift, self.n_inputs)
@@ -124,15 +131,8 @@ class FscSampler(SaemSampler):
         """
         if self.variant != "infinite":
             raise ValueError(f"sampled_return: the infinite variant only, not {self.variant!r}")
-        N, pol = self._controller_tables(fsc)
-        m = _positive_int("m", m)
-        k = self._key(key)
-        lengths = kernels.lengths(k, m, self.variant_params)
-        offsets = np.zeros(m + 1, dtype=np.int64)
-        np.cumsum(lengths + 1, out=offsets[1:])
-        _pi, _eta, r, _first = fsc_kernels.fsc_trajectories(
-            self.model_tables, pol, self._raw_params, k, m, offsets
-        )
+        lengths, offsets, _pi, r = self._raw_trajectories(fsc, m, key)
+        m = lengths.size
         t = np.arange(r.size) - np.repeat(offsets[:-1], lengths + 1)
         returns = np.add.reduceat(self._ratio**t * r, offsets[:-1])
         se = float(returns.std(ddof=1) / np.sqrt(m)) if m > 1 else float("nan")
