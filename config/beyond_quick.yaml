@@ -10,6 +10,8 @@ beyond:
   score_steps: [10000, 20000]
   report_steps: [10000, 20000]
   algos: [saem, qlearning]
+  solver_seconds: 1
+  solver_episodes: 200
   envs:
     chain: {delta: gamma}
     hallway: {delta: 0.99}
@@ -28,3 +30,8 @@ beyond:
     horizons: [50, 100]
     exact_em_iterations: {chain: 3, hallway: 2}  # overlays merge maps: name every env
     exact_em_ms: [10]
+
+reference:            # the figure's reference lines, small: a test, not a measurement
+  restarts: 3
+  det_starts: 2
+  seed: 0

@@ -144,8 +144,10 @@ properties:
             type: array
             minItems: 1
             items: {type: number, minimum: 0}
-      reference_values: {type: string}
-      solver: {type: string}
+      reference_values: {type: string, description: "reference-values table for the figures (default: the workflow's own, results/reference_values.csv)"}
+      solver: {type: string, description: "a solve.csv to draw instead of running the solver"}
+      solver_seconds: {type: number, exclusiveMinimum: 0, description: "Perseus time budget on Hallway (the figure's solver line)"}
+      solver_episodes: {type: integer, minimum: 2, description: "simulated episodes of the solver's policy"}
       ablations:
         type: object
         additionalProperties: false

@@ -194,6 +194,10 @@ def test_quick_beyond_target(tmp_path):
     assert tuning.groupby(["env", "algo"]).chosen.sum().eq(1).all()
     md = (tmp_path / f"{RES}/beyond.md").read_text()
     assert md.count("snakemake --cores 2 beyond") >= 6 and "Best δ" in md
+    # The reference lines come from the target's own reference values and solver run.
+    assert "not available when this report was made" not in md
+    solve = pd.read_csv(tmp_path / f"{RES}/solve/hallway/solve.csv")
+    assert (solve.lower_bound <= solve.upper_bound + 1e-9).all()
     foot = pd.read_csv(tmp_path / f"{RES}/beyond/footnote.csv")
     assert foot[foot.variant == "terminal"].max_policy_deviation.max() < 1e-10
 

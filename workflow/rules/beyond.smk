@@ -77,6 +77,26 @@ BEYOND_TABLES = ["baselines", "tuning", "terminal", "deltas", "horizons", "exact
 BEYOND_FIGURES = ["learners", "ablations"]
 
 
+rule beyond_solver:
+    """Perseus on Hallway (the point-based solver's value: a reference line of the figure)."""
+    conda:
+        "../envs/saem-repro.yaml"
+    output:
+        f"{RESULTS}/solve/hallway/solve.csv",
+    log:
+        f"{LOGS}/beyond/solver.log",
+    benchmark:
+        f"{LOGS}/benchmarks/beyond/solver.tsv"
+    params:
+        seconds=BEYOND.get("solver_seconds", 15),
+        episodes=BEYOND.get("solver_episodes", 10000),
+        out=lambda w, output: os.path.dirname(output[0]),
+    threads: 2
+    shell:
+        "python -m saem_repro solve --env hallway --seconds {params.seconds} --episodes {params.episodes}"
+        " --out {params.out} > {log} 2>&1"
+
+
 rule beyond_report:
     """Tables, results/beyond.md and the figures of issue 11."""
     conda:
@@ -89,6 +109,9 @@ rule beyond_report:
         horizon=f"{RESULTS}/beyond/ablations/horizon_chain.parquet",
         exact=expand(f"{RESULTS}/beyond/ablations/exact_em_{{benv}}.parquet", benv=BEYOND_EXACT_ENVS),
         footnote=expand(f"{RESULTS}/beyond/ablations/exact_em_{{benv}}.footnote.csv", benv=BEYOND_EXACT_ENVS),
+        # Reference lines: the memoryless optimum and V*, and the point-based solver's value.
+        refs=BEYOND.get("reference_values", f"{RESULTS}/reference_values.csv"),
+        solver=BEYOND.get("solver", f"{RESULTS}/solve/hallway/solve.csv"),
     output:
         tables=expand(f"{RESULTS}/beyond/{{t}}.csv", t=BEYOND_TABLES),
         md=f"{RESULTS}/beyond.md",
@@ -101,15 +124,12 @@ rule beyond_report:
         cfg=BEYOND_JSON,
         results=lambda w, output: output.md.removesuffix(".md"),
         figures=lambda w, output: os.path.dirname(output.figures[0]),
-        # Optional reference lines, used when present (not produced by this target).
-        refs=BEYOND.get("reference_values", f"{RESULTS}/reference_values.csv"),
-        solver=BEYOND.get("solver", f"{RESULTS}/solve/hallway/solve.csv"),
     shell:
         "python workflow/scripts/beyond_report.py --config-json '{params.cfg}'"
         " --learners {input.learners} --tuning {input.tuning} --terminal {input.terminal}"
         " --delta {input.delta} --horizon {input.horizon} --exact {input.exact}"
         " --footnote {input.footnote} --results {params.results} --md {output.md}"
-        " --figures {params.figures} --reference-values {params.refs} --solver {params.solver} > {log} 2>&1"
+        " --figures {params.figures} --reference-values {input.refs} --solver {input.solver} > {log} 2>&1"
 
 
 rule beyond:
