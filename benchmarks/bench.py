@@ -54,7 +54,6 @@ from saem_repro.models.registry import EXPERIMENTS
 from saem_repro.oracles.reference import ReferenceSampler, reference_sample_trajectories, reference_statistic
 from saem_repro.oracles.vectorized import VectorizedSampler
 from saem_repro.sampling import drivers, kernels
-from saem_repro.sampling import sampler as sampler_module
 from saem_repro.sampling.sampler import SaemSampler, iteration_key
 
 #: Environments and the length parameter of the paper's experiments (Section 6), from the
@@ -245,12 +244,9 @@ def _statistic(sampler: SaemSampler, pol, m: int, key: int, parallel: bool | Non
 
 def _kernel_used(sampler: SaemSampler, m: int) -> str:
     """Which kernel the sampler's default choice runs for ``m`` trajectories (for notes)."""
-    min_steps = getattr(sampler_module, "PARALLEL_MIN_STEPS", None)
-    if not HAS_PARALLEL_FLAG or min_steps is None:
+    if not HAS_PARALLEL_FLAG:
         return "statistic_parallel"
-    steps = m * (sampler.horizon + 1 if sampler.variant == "finite" else 1.0 / (1.0 - sampler.delta))
-    threaded = steps >= min_steps and numba.get_num_threads() > 1
-    return "statistic_parallel" if threaded else "statistic_serial"
+    return "statistic_parallel" if sampler.threads_pay(m) else "statistic_serial"
 
 
 # -- 1. throughput ------------------------------------------------------------------------
@@ -1040,12 +1036,11 @@ def bench_jit(rows: Rows, cfg: Config) -> None:
             for name, k in res["kernels"].items():
                 if k["hits"] + k["misses"] == 0:
                     continue  # not used by the probe
-                impl = name
-                add(impl, "cache_hits", k["hits"], "count")
-                add(impl, "cache_misses", k["misses"], "count", target="==0" if phase == "cached" else "")
+                add(name, "cache_hits", k["hits"], "count")
+                add(name, "cache_misses", k["misses"], "count", target="==0" if phase == "cached" else "")
                 if phase == "cold":
                     add(
-                        impl,
+                        name,
                         "compile_s",
                         k["compile_s"],
                         "s",

@@ -26,7 +26,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 import pandas as pd
 
@@ -36,7 +35,7 @@ from saem_repro.learners.base import FunctionLearner, LearningResult
 from saem_repro.learners.saem_kernels import saem_iterations
 from saem_repro.models.registry import default_delta
 from saem_repro.models.tabular import TabularModel
-from saem_repro.sampling.sampler import PARALLEL_MIN_STEPS, SaemSampler, iteration_key
+from saem_repro.sampling.sampler import SaemSampler, iteration_key
 
 #: Default step-size schedule, chosen by the sweep recorded in paper_notes.md.
 DEFAULT_SCHEDULE = "constant:0.7"
@@ -324,7 +323,7 @@ def run_saem(
     # the threaded driver, bit-identically: the threaded driver called from the compiled
     # loop crashed Numba (segmentation fault), and at such sizes a Python call per
     # iteration costs nothing.
-    threaded = sampler.expected_steps(m) >= PARALLEL_MIN_STEPS and numba.get_num_threads() > 1
+    threaded = sampler.threads_pay(m)
     step_counts = np.zeros(iterations, dtype=np.int64)
     k = 1
     while k <= iterations:

@@ -80,11 +80,11 @@ def saem_iterations(model, var, obs_kind, obs, shift, seed, k0, alphas, m, q, pi
     ``(n_inputs, A)``, C-contiguous); ``out_steps[j]`` receives iteration ``k0 + j``'s
     sampled steps and, if ``out_pi`` has rows, ``out_pi[j]`` its policy.
 
-    The statistic runs on the calling thread. (The threaded driver called from here
-    measured ~100x slower per step than called from Python, so large iterations, where
-    a Python call per iteration costs nothing, go through
-    :meth:`~saem_repro.sampling.sampler.SaemSampler.statistic` instead; the two drivers
-    are bit-identical.)"""
+    The statistic runs on the calling thread: the threaded driver called from here
+    crashed Numba (segmentation fault), so :func:`~saem_repro.learners.saem.run_saem`
+    runs iterations large enough for threads in Python around
+    :meth:`~saem_repro.sampling.sampler.SaemSampler.statistic` instead (the two drivers
+    are bit-identical)."""
     n_inputs, n_actions = q.shape
     keep = out_pi.shape[0] > 0
     pol = policy_tables(pi, obs_kind, obs, shift)

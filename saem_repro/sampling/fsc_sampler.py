@@ -10,12 +10,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
-import numba
 import numpy as np
 
 from saem_repro.policies.fsc import ControllerError, FiniteStateController
 from saem_repro.sampling import drivers, fsc_kernels, kernels
-from saem_repro.sampling.sampler import PARALLEL_MIN_STEPS, SaemSampler, _positive_int
+from saem_repro.sampling.sampler import SaemSampler, _positive_int
 
 
 @dataclass(frozen=True)
@@ -85,7 +84,7 @@ class FscSampler(SaemSampler):
         m = _positive_int("m", m)
         k = self._key(key)
         if parallel is None:
-            parallel = self.expected_steps(m) >= PARALLEL_MIN_STEPS and numba.get_num_threads() > 1
+            parallel = self.threads_pay(m)
         kernel = drivers.statistic_parallel if parallel else drivers.statistic_serial
         S, steps = kernel(self.model_tables, pol, self.variant_params, k, m)
         O, A = self.n_inputs, self.n_actions

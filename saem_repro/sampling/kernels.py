@@ -23,10 +23,12 @@ Every kernel (and the drivers of :mod:`saem_repro.sampling.drivers`) takes the s
 * :class:`VariantParams` -- the variant code, ``log`` of the length parameter, the weight
   ratio ``gamma/delta`` and the horizon.
 
-How a policy representation plugs in: ``PolicyTables.layout[PL_KIND]`` names it. A kind
-brings a builder of its tables (next to :func:`policy_tables`), a step, a service and an
-idle lane for :func:`make_lanes` (the one lock-step loop), a block runner and its
-accumulator layout; :mod:`saem_repro.sampling.drivers` dispatches on the kind. The
+How a policy representation plugs in: a kind brings a bundle type of its own (as
+:class:`FscTables`; ``layout[PL_KIND]`` records the kind too) and a builder of its tables
+(next to :func:`policy_tables`), a step, a service and an idle lane for
+:func:`make_lanes` (the one lock-step loop), a block runner and its accumulator layout;
+:mod:`saem_repro.sampling.drivers` chooses the kind's blocks by the bundle's type when a
+driver is compiled. The
 finite-state controller (:mod:`saem_repro.sampling.fsc_kernels`) is the example: its
 lanes carry the node, its blocks reuse :func:`block_plan`, :func:`block_range` and
 :func:`finish_events`.

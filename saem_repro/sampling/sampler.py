@@ -252,6 +252,11 @@ class SaemSampler:
         """``E[sum_i (T_i + 1)]`` for ``m`` trajectories."""
         return m * (self.horizon + 1 if self.variant == "finite" else 1.0 / (1.0 - self.delta))
 
+    def threads_pay(self, m: int) -> bool:
+        """Whether a call with ``m`` trajectories goes to the threaded kernel by default:
+        enough expected steps (:data:`PARALLEL_MIN_STEPS`) and more than one Numba thread."""
+        return self.expected_steps(m) >= PARALLEL_MIN_STEPS and numba.get_num_threads() > 1
+
     # ----------------------------------------------------------------------------------
     def statistic(self, policy, m: int, key: int, *, parallel: bool | None = None) -> StatisticResult:
         """Sample ``m`` trajectories with ``policy`` and return ``S`` of eq. 38.
@@ -266,9 +271,8 @@ class SaemSampler:
         """
         pol = self.policy_tables(policy)
         m = _positive_int("m", m)
-        # Threads only pay off once a call carries enough work (see PARALLEL_MIN_STEPS).
         if parallel is None:
-            parallel = self.expected_steps(m) >= PARALLEL_MIN_STEPS and numba.get_num_threads() > 1
+            parallel = self.threads_pay(m)
         kernel = drivers.statistic_parallel if parallel else drivers.statistic_serial
         S, steps = kernel(self.model_tables, pol, self.variant_params, self._key(key), m)
         return StatisticResult(
