@@ -27,6 +27,7 @@ tidy, one measurement per row, with the machine description on every row.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import inspect
 import json
@@ -105,6 +106,7 @@ class Config:
         self.reference_repeats = 1 if quick else 5
         self.parallel_ms = [10_000] if quick else [10_000, 100_000]
         self.floor_ms = [10_000] if quick else [10_000, 100_000]
+        self.placements = 2 if quick else 6  # copies of the kernel's tables (side by side)
         self.eval_min_time = 0.05 if quick else 0.2
         self.saem_ms = [10, 1000] if quick else [10, 100, 1000]
 
@@ -604,6 +606,34 @@ def bench_parallel(rows: Rows, cfg: Config, models: dict) -> bool:
 # -- side by side: kernel, straightforward Numba, plain Python, RNG floor ----------------
 
 
+@contextlib.contextmanager
+def _one_cpu():
+    """Pin the process to one of its CPUs for the block (one-thread timings: no migration
+    between cores inside a timed call); the previous CPU set is restored afterwards."""
+    if not hasattr(os, "sched_setaffinity"):
+        yield
+        return
+    allowed = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {max(allowed)})
+    try:
+        yield
+    finally:
+        os.sched_setaffinity(0, allowed)
+
+
+def _placements(sampler: SaemSampler, tables, n: int):
+    """``(bundles, spacers)``: ``n`` copies of the kernel's model and policy tables, each
+    at fresh addresses (a spacer allocation between copies moves the next one), for
+    timing the same kernel on the same inputs at different memory placements."""
+    bundles, spacers = [], []
+    mt = sampler.model_tables
+    for p in range(n):
+        spacers.append(np.empty(1000 * p + 17))
+        model = kernels.ModelTables(mt.entries.copy(), mt.rewards.copy(), mt.layout.copy())
+        bundles.append((model, kernels.PolicyTables(tables.entries.copy(), tables.layout.copy())))
+    return bundles, spacers
+
+
 def bench_side_by_side(rows: Rows, cfg: Config, models: dict) -> None:
     """One thread, the same key set for every contender, timed in turn in every round.
 
@@ -612,116 +642,155 @@ def bench_side_by_side(rows: Rows, cfg: Config, models: dict) -> None:
     njit, searchsorted over cumulative rows); ``floor``: the kernel's own generator drawing
     the words the kernel drew, per trajectory stream (:func:`naive_kernel.words_floor`);
     ``reference``: plain Python on ``cfg.reference_cap`` trajectories, rate extrapolated.
+
+    The process is pinned to one CPU. The kernel runs on ``cfg.placements`` copies of its
+    tables at different addresses (:func:`_placements`): its speed on the same code and
+    inputs depends on where the tables lie (``benchmarks/README.md``), so the rows give
+    the best copy (``ns_per_step_best``, the target's row), the median and the worst.
     """
     try:  # run as a script: this folder is on sys.path
-        from naive_kernel import naive_inputs, naive_statistic, words_floor
+        import naive_kernel as nk
     except ImportError:
-        from benchmarks.naive_kernel import naive_inputs, naive_statistic, words_floor
+        from benchmarks import naive_kernel as nk
 
     _set_threads(1)
     try:
-        for env, model in models.items():
-            delta = ENV_DELTAS[env]
-            kern = SaemSampler(model, delta=delta)
-            pol = model.uniform_policy()
-            tables = kern.policy_tables(pol)
-            naive_args = naive_inputs(model, pol, delta)
-            ref = ReferenceSampler(model)
-            for m in cfg.floor_ms:
-                keys = [np.uint64(iteration_key(11, k)) for k in range(cfg.repeats)]
-                counts = []
-                for key in keys:
-                    lens = kernels.lengths(key, m, kern.variant_params)
-                    counts.append(np.array([kern.uniforms_used(int(T) + 1, 1) for T in lens], dtype=np.int64))
-                kernel_call = lambda j: drivers.statistic_serial(  # noqa: E731
-                    kern.model_tables, tables, kern.variant_params, keys[j], m
-                )
-                naive_call = lambda j: naive_statistic(j + 1, m, *naive_args)  # noqa: E731
-                floor_call = lambda j: words_floor(keys[j], counts[j])  # noqa: E731
-                for fn in (kernel_call, naive_call, floor_call):
-                    fn(0)  # compile / warm up
-                best = {"kernel": np.inf, "naive": np.inf, "floor": np.inf}
-                for _ in range(max(cfg.repeats, 5)):
-                    for j in range(len(keys)):
-                        steps_kernel = int(kernels.lengths(keys[j], m, kern.variant_params).sum()) + m
-                        for name, fn in (
-                            ("kernel", kernel_call),
-                            ("naive", naive_call),
-                            ("floor", floor_call),
-                        ):
-                            gc.disable()
-                            try:
-                                t0 = time.perf_counter()
-                                res = fn(j)
-                                dt = time.perf_counter() - t0
-                            finally:
-                                gc.enable()
-                            steps = int(res[1]) if name == "naive" else steps_kernel
-                            best[name] = min(best[name], dt / steps)
-                # Plain Python: sampling plus the O(T^2) statistic, on a subset.
-                m_sub = min(m, cfg.reference_cap)
-                ref_best = np.inf
-                for k in range(cfg.reference_repeats):
-                    rng = random.Random(3000 + k)
-                    t0 = time.perf_counter()
-                    trajs = reference_sample_trajectories(ref, pol, m_sub, rng, "infinite", delta)
-                    reference_statistic(
-                        trajs, model.n_policy_inputs, model.n_actions, "infinite", model.discount, delta
-                    )
-                    ref_best = min(ref_best, (time.perf_counter() - t0) / sum(len(t[0]) for t in trajs))
-                best["reference"] = ref_best
-                words = float(np.mean([c.sum() for c in counts])) / (
-                    np.mean([int(kernels.lengths(k, m, kern.variant_params).sum()) + m for k in keys])
-                )
-                for name, per_step in best.items():
-                    extrap = name == "reference" and m_sub < m
-                    note = {
-                        "kernel": "drivers.statistic_serial (packed tables, 4 lanes)",
-                        "naive": "np.random in njit, searchsorted on cumulative rows, one trajectory at a time",
-                        "floor": f"xoshiro256** words only, {words:.2f} words/step as the kernel",
-                        "reference": f"plain Python, {m_sub} trajectories timed",
-                    }[name]
-                    rows.add(
-                        "side_by_side",
-                        env,
-                        m,
-                        name,
-                        1,
-                        "ns_per_step_best",
-                        1e9 * per_step,
-                        "ns",
-                        extrapolated=extrap,
-                        note=note,
-                    )
-                    rows.add(
-                        "side_by_side",
-                        env,
-                        m,
-                        name,
-                        1,
-                        "steps_per_s_best",
-                        1.0 / per_step,
-                        "steps/s",
-                        target=TARGET_KERNEL_RATE if (name == "kernel" and env == "hallway") else "",
-                        extrapolated=extrap,
-                        note=note,
-                    )
-                    if name != "kernel":
-                        rows.add(
-                            "side_by_side",
-                            env,
-                            m,
-                            name,
-                            1,
-                            "kernel_speedup",
-                            per_step / best["kernel"],
-                            "x",
-                            extrapolated=extrap,
-                            note=f"{name} time / kernel time",
-                        )
-                rows.add("side_by_side", env, m, "kernel", 1, "words_per_step", words, "words")
+        with _one_cpu():
+            for env, model in models.items():
+                _side_by_side_env(rows, cfg, env, model, nk)
     finally:
         _set_threads(numba.config.NUMBA_NUM_THREADS)
+
+
+def _side_by_side_env(rows: Rows, cfg: Config, env: str, model, nk) -> None:
+    """The measurements of :func:`bench_side_by_side` on one environment (pinned, one thread)."""
+    delta = ENV_DELTAS[env]
+    kern = SaemSampler(model, delta=delta)
+    pol = model.uniform_policy()
+    tables = kern.policy_tables(pol)
+    bundles, _spacers = _placements(kern, tables, cfg.placements)
+    naive_args = nk.naive_inputs(model, pol, delta)
+    ref = ReferenceSampler(model)
+    for m in cfg.floor_ms:
+        keys = [np.uint64(iteration_key(11, k)) for k in range(cfg.repeats)]
+        counts = []
+        for key in keys:
+            lens = kernels.lengths(key, m, kern.variant_params)
+            counts.append(np.array([kern.uniforms_used(int(T) + 1, 1) for T in lens], dtype=np.int64))
+        contenders = {
+            f"kernel{p}": (lambda j, b=b: drivers.statistic_serial(*b, kern.variant_params, keys[j], m))
+            for p, b in enumerate(bundles)
+        }
+        contenders["naive"] = lambda j: nk.naive_statistic(j + 1, m, *naive_args)
+        contenders["floor"] = lambda j: nk.words_floor(keys[j], counts[j])
+        # The kernel's step alone, as many steps as the kernel's mean call (sum T + 1 = the
+        # trajectory count plus the sum of the lengths).
+        mean_steps = np.mean([int(kernels.lengths(k, m, kern.variant_params).sum()) + m for k in keys])
+        n_lane = int(mean_steps) // kernels.LANES
+        contenders["steps"] = lambda j: nk.steps_floor(
+            kern.model_tables, tables, kern.variant_params, keys[j], n_lane
+        )
+        for fn in contenders.values():
+            fn(0)  # compile / warm up
+        best = dict.fromkeys(contenders, np.inf)
+        for _ in range(max(cfg.repeats, 5)):
+            for j in range(len(keys)):
+                steps_kernel = int(kernels.lengths(keys[j], m, kern.variant_params).sum()) + m
+                for name, fn in contenders.items():
+                    gc.disable()
+                    try:
+                        t0 = time.perf_counter()
+                        res = fn(j)
+                        dt = time.perf_counter() - t0
+                    finally:
+                        gc.enable()
+                    if name == "naive":
+                        steps = int(res[1])
+                    elif name == "steps":
+                        steps = kernels.LANES * n_lane
+                    else:
+                        steps = steps_kernel
+                    best[name] = min(best[name], dt / steps)
+        # Plain Python: sampling plus the O(T^2) statistic, on a subset.
+        m_sub = min(m, cfg.reference_cap)
+        ref_best = np.inf
+        for k in range(cfg.reference_repeats):
+            rng = random.Random(3000 + k)
+            t0 = time.perf_counter()
+            trajs = reference_sample_trajectories(ref, pol, m_sub, rng, "infinite", delta)
+            reference_statistic(
+                trajs, model.n_policy_inputs, model.n_actions, "infinite", model.discount, delta
+            )
+            ref_best = min(ref_best, (time.perf_counter() - t0) / sum(len(t[0]) for t in trajs))
+        best["reference"] = ref_best
+        placed = sorted(best.pop(f"kernel{p}") for p in range(len(bundles)))
+        best = {"kernel": placed[0], **best}
+        for metric, value in (
+            ("ns_per_step_placement_median", statistics.median(placed)),
+            ("ns_per_step_placement_worst", placed[-1]),
+        ):
+            rows.add(
+                "side_by_side",
+                env,
+                m,
+                "kernel",
+                1,
+                metric,
+                1e9 * value,
+                "ns",
+                note=f"over {len(placed)} copies of the tables at different addresses",
+            )
+        words = float(np.mean([c.sum() for c in counts])) / (
+            np.mean([int(kernels.lengths(k, m, kern.variant_params).sum()) + m for k in keys])
+        )
+        for name, per_step in best.items():
+            extrap = name == "reference" and m_sub < m
+            note = {
+                "kernel": "drivers.statistic_serial (packed tables, 4 lanes)",
+                "naive": "np.random in njit, searchsorted on cumulative rows, one trajectory at a time",
+                "floor": f"xoshiro256** words only, {words:.2f} words/step as the kernel",
+                "steps": "the kernel's step on its 4 lanes, no lane switching or statistic",
+                "reference": f"plain Python, {m_sub} trajectories timed",
+            }[name]
+            rows.add(
+                "side_by_side",
+                env,
+                m,
+                name,
+                1,
+                "ns_per_step_best",
+                1e9 * per_step,
+                "ns",
+                extrapolated=extrap,
+                note=note,
+            )
+            rows.add(
+                "side_by_side",
+                env,
+                m,
+                name,
+                1,
+                "steps_per_s_best",
+                1.0 / per_step,
+                "steps/s",
+                target=TARGET_KERNEL_RATE if (name == "kernel" and env == "hallway") else "",
+                extrapolated=extrap,
+                note=note,
+            )
+            if name != "kernel":
+                rows.add(
+                    "side_by_side",
+                    env,
+                    m,
+                    name,
+                    1,
+                    "kernel_speedup",
+                    per_step / best["kernel"],
+                    "x",
+                    extrapolated=extrap,
+                    note=f"{name} time / kernel time",
+                )
+        rows.add("side_by_side", env, m, "kernel", 1, "words_per_step", words, "words")
 
 
 # -- SAEM iterations per second (learning only) -----------------------------------------

@@ -7,6 +7,11 @@
 * :func:`words_floor` -- the RNG floor: the kernels' own xoshiro256** generating ``n``
   64-bit words (per-trajectory streams, as many words per stream as the kernel drew),
   with nothing else done than folding them into one value so the work cannot be dropped.
+* :func:`steps_floor` -- the kernel's own step (:func:`saem_repro.sampling.kernels._step`,
+  inlined as in the kernel) on its :data:`~saem_repro.sampling.kernels.LANES` lanes for a
+  fixed number of steps each, without what the kernel does between steps: no lengths,
+  no lane switching, no reverse pass into the statistic. Kernel time minus this is the
+  cost of that bookkeeping.
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
-from saem_repro.sampling.kernels import _next, _seed
+from saem_repro.sampling.kernels import LANES, _block_lengths, _geometry, _next, _seed, _start, _step
 
 
 @njit(cache=True)
@@ -92,3 +97,46 @@ def words_floor(key, counts):
             w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
             acc ^= w
     return acc
+
+
+@njit(cache=True, _nrt=False)
+def _steps_loop(me, rw, pe, geo, ratio, n, l0, l1, l2, l3, bufs):
+    for _ in range(n):
+        l0 = _step(me, rw, pe, geo, ratio, l0, bufs, False)
+        l1 = _step(me, rw, pe, geo, ratio, l1, bufs, False)
+        l2 = _step(me, rw, pe, geo, ratio, l2, bufs, False)
+        l3 = _step(me, rw, pe, geo, ratio, l3, bufs, False)
+    return l0[3] ^ l1[3] ^ l2[3] ^ l3[3]
+
+
+@njit(cache=True)
+def steps_floor(model, pol, var, key, n):
+    """``(xu, w)``: ``n`` steps on each of the kernel's lanes, lane ``l`` running
+    trajectory ``l`` under ``key`` from the kernel's start (after its length draw, whose
+    length is then ignored), recorded as the kernel records them: lane ``l``'s step ``t``
+    at ``l * (n + 1) + t`` of ``xu`` (``(x << shift) | u``, int32) and ``w``
+    (``b(t) r_t``)."""
+    cap = n + 1
+    xu = np.zeros(LANES * cap, dtype=np.int32)
+    wb = np.zeros(LANES * cap)
+    geo = _geometry(model, pol)
+    _, states = _block_lengths(key, 0, LANES, var)
+    lanes = []
+    for lane in range(LANES):
+        base = np.uint64(lane * cap)
+        r0, r1, r2, r3 = states[lane, 0], states[lane, 1], states[lane, 2], states[lane, 3]
+        lanes.append(_start(model.entries, pol.entries, geo, lane, base, np.int64(cap), r0, r1, r2, r3))
+    _steps_loop(
+        model.entries,
+        model.rewards,
+        pol.entries,
+        geo,
+        var.ratio,
+        n,
+        lanes[0],
+        lanes[1],
+        lanes[2],
+        lanes[3],
+        (xu, wb),
+    )
+    return xu, wb

@@ -133,6 +133,26 @@ def test_statistic_equals_reference_on_same_trajectories(name, case):
             )
 
 
+@pytest.mark.parametrize("env", ["chain", "hallway"])
+def test_benchmark_steps_floor_records_the_kernels_trajectories(env):
+    # The benchmark's step-only comparison point runs the kernel's step on its lanes:
+    # lane l must record trajectory l of the kernel, step for step, up to T_l.
+    from benchmarks.naive_kernel import steps_floor
+
+    model = chain() if env == "chain" else hallway()
+    sampler = SaemSampler(model, delta=0.99 if env == "hallway" else None)
+    pol = model.uniform_policy()
+    key, n = 12345, 60
+    xu, w = steps_floor(sampler.model_tables, sampler.policy_tables(pol), sampler._raw_params, np.uint64(key), n)
+    trajs = sampler.sample_trajectories(pol, kernels.LANES, key)
+    shift = sampler.action_shift
+    for lane, traj in enumerate(trajs):
+        k = min(len(traj.actions), n)
+        at = lane * (n + 1)
+        np.testing.assert_array_equal(xu[at : at + k], (traj.inputs[:k] << shift) | traj.actions[:k])
+        np.testing.assert_array_equal(w[at : at + k], traj.rewards[:k])
+
+
 def test_trajectories_of_a_call_are_a_prefix_of_a_larger_call():
     # Trajectory i uses its own stream seeded by (key, i), independent of m.
     sampler = SaemSampler(HALLWAY, delta=0.99)
