@@ -143,7 +143,9 @@ def test_benchmark_steps_floor_records_the_kernels_trajectories(env):
     sampler = SaemSampler(model, delta=0.99 if env == "hallway" else None)
     pol = model.uniform_policy()
     key, n = 12345, 60
-    xu, w = steps_floor(sampler.model_tables, sampler.policy_tables(pol), sampler._raw_params, np.uint64(key), n)
+    xu, w = steps_floor(
+        sampler.model_tables, sampler.policy_tables(pol), sampler._raw_params, np.uint64(key), n
+    )
     trajs = sampler.sample_trajectories(pol, kernels.LANES, key)
     shift = sampler.action_shift
     for lane, traj in enumerate(trajs):
