@@ -99,6 +99,10 @@ def words_floor(key, counts):
     return acc
 
 
+#: Steps per lane between rewinds of the lane buffers in :func:`steps_floor`.
+STEPS_CHUNK = 1024
+
+
 @njit(cache=True, _nrt=False)
 def _steps_loop(me, rw, pe, geo, ratio, n, l0, l1, l2, l3, bufs):
     for _ in range(n):
@@ -106,17 +110,24 @@ def _steps_loop(me, rw, pe, geo, ratio, n, l0, l1, l2, l3, bufs):
         l1 = _step(me, rw, pe, geo, ratio, l1, bufs, False)
         l2 = _step(me, rw, pe, geo, ratio, l2, bufs, False)
         l3 = _step(me, rw, pe, geo, ratio, l3, bufs, False)
-    return l0[3] ^ l1[3] ^ l2[3] ^ l3[3]
+    return l0, l1, l2, l3
+
+
+@njit(cache=True, _nrt=False)
+def _rewind(lane):
+    """The lane back at buffer position ``base`` (``t = 0``), its state kept."""
+    return (lane[0], np.int64(0)) + lane[2:]
 
 
 @njit(cache=True)
 def steps_floor(model, pol, var, key, n):
     """``(xu, w)``: ``n`` steps on each of the kernel's lanes, lane ``l`` running
     trajectory ``l`` under ``key`` from the kernel's start (after its length draw, whose
-    length is then ignored), recorded as the kernel records them: lane ``l``'s step ``t``
-    at ``l * (n + 1) + t`` of ``xu`` (``(x << shift) | u``, int32) and ``w``
-    (``b(t) r_t``)."""
-    cap = n + 1
+    length is then ignored), recorded as the kernel records them into lane buffers of
+    :data:`STEPS_CHUNK` steps (rewound when full, as the kernel's lane buffers hold one
+    trajectory): lane ``l``'s step ``t < STEPS_CHUNK`` at ``l * (STEPS_CHUNK + 1) + t`` of
+    ``xu`` (``(x << shift) | u``, int32) and ``w`` (``b(t) r_t``)."""
+    cap = STEPS_CHUNK + 1
     xu = np.zeros(LANES * cap, dtype=np.int32)
     wb = np.zeros(LANES * cap)
     geo = _geometry(model, pol)
@@ -125,18 +136,14 @@ def steps_floor(model, pol, var, key, n):
     for lane in range(LANES):
         base = np.uint64(lane * cap)
         r0, r1, r2, r3 = states[lane, 0], states[lane, 1], states[lane, 2], states[lane, 3]
-        lanes.append(_start(model.entries, pol.entries, geo, lane, base, np.int64(cap), r0, r1, r2, r3))
-    _steps_loop(
-        model.entries,
-        model.rewards,
-        pol.entries,
-        geo,
-        var.ratio,
-        n,
-        lanes[0],
-        lanes[1],
-        lanes[2],
-        lanes[3],
-        (xu, wb),
-    )
+        lanes.append(_start(model.entries, pol.entries, geo, lane, base, np.int64(n + 1), r0, r1, r2, r3))
+    l0, l1, l2, l3 = lanes[0], lanes[1], lanes[2], lanes[3]
+    me, rw, pe, ratio = model.entries, model.rewards, pol.entries, var.ratio
+    done = 0
+    while done < n:
+        k = min(STEPS_CHUNK, n - done)
+        if done > 0:
+            l0, l1, l2, l3 = _rewind(l0), _rewind(l1), _rewind(l2), _rewind(l3)
+        l0, l1, l2, l3 = _steps_loop(me, rw, pe, geo, ratio, k, l0, l1, l2, l3, (xu, wb))
+        done += k
     return xu, wb

@@ -137,12 +137,12 @@ def test_statistic_equals_reference_on_same_trajectories(name, case):
 def test_benchmark_steps_floor_records_the_kernels_trajectories(env):
     # The benchmark's step-only comparison point runs the kernel's step on its lanes:
     # lane l must record trajectory l of the kernel, step for step, up to T_l.
-    from benchmarks.naive_kernel import steps_floor
+    from benchmarks.naive_kernel import STEPS_CHUNK, steps_floor
 
     model = chain() if env == "chain" else hallway()
     sampler = SaemSampler(model, delta=0.99 if env == "hallway" else None)
     pol = model.uniform_policy()
-    key, n = 12345, 60
+    key, n = 12345, 60  # n < STEPS_CHUNK: no rewind
     xu, w = steps_floor(
         sampler.model_tables, sampler.policy_tables(pol), sampler._raw_params, np.uint64(key), n
     )
@@ -150,7 +150,7 @@ def test_benchmark_steps_floor_records_the_kernels_trajectories(env):
     shift = sampler.action_shift
     for lane, traj in enumerate(trajs):
         k = min(len(traj.actions), n)
-        at = lane * (n + 1)
+        at = lane * (STEPS_CHUNK + 1)
         np.testing.assert_array_equal(xu[at : at + k], (traj.inputs[:k] << shift) | traj.actions[:k])
         np.testing.assert_array_equal(w[at : at + k], traj.rewards[:k])
 
