@@ -106,7 +106,6 @@ class Config:
         self.reference_repeats = 1 if quick else 5
         self.parallel_ms = [10_000] if quick else [10_000, 100_000]
         self.floor_ms = [10_000] if quick else [10_000, 100_000]
-        self.placements = 2 if quick else 6  # copies of the kernel's tables (side by side)
         self.eval_min_time = 0.05 if quick else 0.2
         self.saem_ms = [10, 1000] if quick else [10, 100, 1000]
 
@@ -621,19 +620,6 @@ def _one_cpu():
         os.sched_setaffinity(0, allowed)
 
 
-def _placements(sampler: SaemSampler, tables, n: int):
-    """``(bundles, spacers)``: ``n`` copies of the kernel's model and policy tables, each
-    at fresh addresses (a spacer allocation between copies moves the next one), for
-    timing the same kernel on the same inputs at different memory placements."""
-    bundles, spacers = [], []
-    mt = sampler.model_tables
-    for p in range(n):
-        spacers.append(np.empty(1000 * p + 17))
-        model = kernels.ModelTables(mt.entries.copy(), mt.rewards.copy(), mt.layout.copy())
-        bundles.append((model, kernels.PolicyTables(tables.entries.copy(), tables.layout.copy())))
-    return bundles, spacers
-
-
 def bench_side_by_side(rows: Rows, cfg: Config, models: dict) -> None:
     """One thread, the same key set for every contender, timed in turn in every round.
 
@@ -643,10 +629,10 @@ def bench_side_by_side(rows: Rows, cfg: Config, models: dict) -> None:
     the words the kernel drew, per trajectory stream (:func:`naive_kernel.words_floor`);
     ``reference``: plain Python on ``cfg.reference_cap`` trajectories, rate extrapolated.
 
-    The process is pinned to one CPU. The kernel runs on ``cfg.placements`` copies of its
-    tables at different addresses (:func:`_placements`): its speed on the same code and
-    inputs depends on where the tables lie (``benchmarks/README.md``), so the rows give
-    the best copy (``ns_per_step_best``, the target's row), the median and the worst.
+    The process is pinned to one CPU. ``steps`` (:func:`naive_kernel.steps_floor`) is the
+    kernel's own step without its bookkeeping, timed in the same rounds: this guest's
+    speed drifts by up to 1.7x between phases of tens of seconds (``benchmarks/README.md``),
+    and the ratios between contenders of one round are steadier than their absolute times.
     """
     try:  # run as a script: this folder is on sys.path
         import naive_kernel as nk
@@ -668,7 +654,6 @@ def _side_by_side_env(rows: Rows, cfg: Config, env: str, model, nk) -> None:
     kern = SaemSampler(model, delta=delta)
     pol = model.uniform_policy()
     tables = kern.policy_tables(pol)
-    bundles, _spacers = _placements(kern, tables, cfg.placements)
     naive_args = nk.naive_inputs(model, pol, delta)
     ref = ReferenceSampler(model)
     for m in cfg.floor_ms:
@@ -678,8 +663,9 @@ def _side_by_side_env(rows: Rows, cfg: Config, env: str, model, nk) -> None:
             lens = kernels.lengths(key, m, kern.variant_params)
             counts.append(np.array([kern.uniforms_used(int(T) + 1, 1) for T in lens], dtype=np.int64))
         contenders = {
-            f"kernel{p}": (lambda j, b=b: drivers.statistic_serial(*b, kern.variant_params, keys[j], m))
-            for p, b in enumerate(bundles)
+            "kernel": lambda j: drivers.statistic_serial(
+                kern.model_tables, tables, kern.variant_params, keys[j], m
+            )
         }
         contenders["naive"] = lambda j: nk.naive_statistic(j + 1, m, *naive_args)
         contenders["floor"] = lambda j: nk.words_floor(keys[j], counts[j])
@@ -723,23 +709,6 @@ def _side_by_side_env(rows: Rows, cfg: Config, env: str, model, nk) -> None:
             )
             ref_best = min(ref_best, (time.perf_counter() - t0) / sum(len(t[0]) for t in trajs))
         best["reference"] = ref_best
-        placed = sorted(best.pop(f"kernel{p}") for p in range(len(bundles)))
-        best = {"kernel": placed[0], **best}
-        for metric, value in (
-            ("ns_per_step_placement_median", statistics.median(placed)),
-            ("ns_per_step_placement_worst", placed[-1]),
-        ):
-            rows.add(
-                "side_by_side",
-                env,
-                m,
-                "kernel",
-                1,
-                metric,
-                1e9 * value,
-                "ns",
-                note=f"over {len(placed)} copies of the tables at different addresses",
-            )
         words = float(np.mean([c.sum() for c in counts])) / (
             np.mean([int(kernels.lengths(k, m, kern.variant_params).sum()) + m for k in keys])
         )
