@@ -607,8 +607,10 @@ def bench_parallel(rows: Rows, cfg: Config, models: dict) -> bool:
 
 @contextlib.contextmanager
 def _one_cpu():
-    """Pin the process to one of its CPUs for the block (one-thread timings: no migration
-    between cores inside a timed call); the previous CPU set is restored afterwards."""
+    """Pin the calling thread to one of its CPUs for the block (one-thread timings: no
+    migration between cores inside a timed call). Afterwards every thread of the process
+    gets the previous CPU set back, including any the block started (they inherit the
+    pinned set: an OpenMP pool started inside would run both threads on one CPU)."""
     if not hasattr(os, "sched_setaffinity"):
         yield
         return
@@ -617,7 +619,10 @@ def _one_cpu():
     try:
         yield
     finally:
-        os.sched_setaffinity(0, allowed)
+        tasks = Path("/proc/self/task")
+        for tid in [int(t.name) for t in tasks.iterdir()] if tasks.is_dir() else [0]:
+            with contextlib.suppress(OSError):
+                os.sched_setaffinity(tid, allowed)
 
 
 def bench_side_by_side(rows: Rows, cfg: Config, models: dict) -> None:
@@ -639,6 +644,13 @@ def bench_side_by_side(rows: Rows, cfg: Config, models: dict) -> None:
     except ImportError:
         from benchmarks import naive_kernel as nk
 
+    # Start the thread pool on every CPU before pinning: threads started while pinned
+    # inherit the one CPU, and the parallel benchmark after this one would run on it.
+    model0 = next(iter(models.values()))
+    warm = SaemSampler(model0, delta=ENV_DELTAS[next(iter(models))])
+    drivers.statistic_parallel(
+        warm.model_tables, warm.policy_tables(model0.uniform_policy()), warm.variant_params, np.uint64(0), 64
+    )
     _set_threads(1)
     try:
         with _one_cpu():
