@@ -609,8 +609,8 @@ def bench_parallel(rows: Rows, cfg: Config, models: dict) -> bool:
 def _one_cpu():
     """Pin the calling thread to one of its CPUs for the block (one-thread timings: no
     migration between cores inside a timed call). Afterwards every thread of the process
-    gets the previous CPU set back, including any the block started (they inherit the
-    pinned set: an OpenMP pool started inside would run both threads on one CPU)."""
+    gets the previous CPU set back, including any the block started (a thread inherits
+    its creator's set), so the threaded benchmarks after it can use every CPU."""
     if not hasattr(os, "sched_setaffinity"):
         yield
         return
@@ -644,13 +644,6 @@ def bench_side_by_side(rows: Rows, cfg: Config, models: dict) -> None:
     except ImportError:
         from benchmarks import naive_kernel as nk
 
-    # Start the thread pool on every CPU before pinning: threads started while pinned
-    # inherit the one CPU, and the parallel benchmark after this one would run on it.
-    model0 = next(iter(models.values()))
-    warm = SaemSampler(model0, delta=ENV_DELTAS[next(iter(models))])
-    drivers.statistic_parallel(
-        warm.model_tables, warm.policy_tables(model0.uniform_policy()), warm.variant_params, np.uint64(0), 64
-    )
     _set_threads(1)
     try:
         with _one_cpu():
