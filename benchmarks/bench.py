@@ -663,30 +663,30 @@ def _side_by_side_env(rows: Rows, cfg: Config, env: str, model, nk) -> None:
     ref = ReferenceSampler(model)
     for m in cfg.floor_ms:
         keys = [np.uint64(iteration_key(11, k)) for k in range(cfg.repeats)]
-        counts = []
-        for key in keys:
-            lens = kernels.lengths(key, m, kern.variant_params)
-            counts.append(np.array([kern.uniforms_used(int(T) + 1, 1) for T in lens], dtype=np.int64))
+        lens_per_key = [kernels.lengths(key, m, kern.variant_params) for key in keys]
+        steps_per_key = [int(lens.sum()) + m for lens in lens_per_key]  # sum of T_i + 1
+        counts = [
+            np.array([kern.uniforms_used(int(T) + 1, 1) for T in lens], dtype=np.int64)
+            for lens in lens_per_key
+        ]
+        n_lane = int(np.mean(steps_per_key)) // kernels.LANES
         contenders = {
             "kernel": lambda j: drivers.statistic_serial(
                 kern.model_tables, tables, kern.variant_params, keys[j], m
-            )
+            ),
+            "naive": lambda j: nk.naive_statistic(j + 1, m, *naive_args),
+            "floor": lambda j: nk.words_floor(keys[j], counts[j]),
+            # The kernel's step alone, as many steps in all as the kernel's mean call.
+            "steps": lambda j: nk.steps_floor(
+                kern.model_tables, tables, kern.variant_params, keys[j], n_lane
+            ),
         }
-        contenders["naive"] = lambda j: nk.naive_statistic(j + 1, m, *naive_args)
-        contenders["floor"] = lambda j: nk.words_floor(keys[j], counts[j])
-        # The kernel's step alone, as many steps as the kernel's mean call (sum T + 1 = the
-        # trajectory count plus the sum of the lengths).
-        mean_steps = np.mean([int(kernels.lengths(k, m, kern.variant_params).sum()) + m for k in keys])
-        n_lane = int(mean_steps) // kernels.LANES
-        contenders["steps"] = lambda j: nk.steps_floor(
-            kern.model_tables, tables, kern.variant_params, keys[j], n_lane
-        )
         for fn in contenders.values():
             fn(0)  # compile / warm up
         best = dict.fromkeys(contenders, np.inf)
         for _ in range(max(cfg.repeats, 5)):
             for j in range(len(keys)):
-                steps_kernel = int(kernels.lengths(keys[j], m, kern.variant_params).sum()) + m
+                steps_kernel = steps_per_key[j]
                 for name, fn in contenders.items():
                     gc.disable()
                     try:
@@ -714,9 +714,7 @@ def _side_by_side_env(rows: Rows, cfg: Config, env: str, model, nk) -> None:
             )
             ref_best = min(ref_best, (time.perf_counter() - t0) / sum(len(t[0]) for t in trajs))
         best["reference"] = ref_best
-        words = float(np.mean([c.sum() for c in counts])) / (
-            np.mean([int(kernels.lengths(k, m, kern.variant_params).sum()) + m for k in keys])
-        )
+        words = float(np.mean([c.sum() for c in counts])) / np.mean(steps_per_key)
         for name, per_step in best.items():
             extrap = name == "reference" and m_sub < m
             note = {
