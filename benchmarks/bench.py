@@ -605,6 +605,18 @@ def bench_parallel(rows: Rows, cfg: Config, models: dict) -> bool:
 # -- side by side: kernel, straightforward Numba, plain Python, RNG floor ----------------
 
 
+def naive_kernel_module():
+    """``benchmarks/naive_kernel.py``, always imported as the top-level module
+    ``naive_kernel``: Numba's on-disk cache records a function's module name, and a file
+    cached under one name fails to load under another (``benchmarks.naive_kernel``)."""
+    here = str(Path(__file__).resolve().parent)
+    if here not in sys.path:
+        sys.path.insert(0, here)
+    import naive_kernel
+
+    return naive_kernel
+
+
 @contextlib.contextmanager
 def _one_cpu():
     """Pin the calling thread to one of its CPUs for the block (one-thread timings: no
@@ -639,11 +651,7 @@ def bench_side_by_side(rows: Rows, cfg: Config, models: dict) -> None:
     speed drifts by up to 1.7x between phases of tens of seconds (``benchmarks/README.md``),
     and the ratios between contenders of one round are steadier than their absolute times.
     """
-    try:  # run as a script: this folder is on sys.path
-        import naive_kernel as nk
-    except ImportError:
-        from benchmarks import naive_kernel as nk
-
+    nk = naive_kernel_module()
     _set_threads(1)
     try:
         with _one_cpu():

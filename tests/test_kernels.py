@@ -137,7 +137,10 @@ def test_statistic_equals_reference_on_same_trajectories(name, case):
 def test_benchmark_steps_floor_records_the_kernels_trajectories(env):
     # The benchmark's step-only comparison point runs the kernel's step on its lanes:
     # lane l must record trajectory l of the kernel, step for step, up to T_l.
-    from benchmarks.naive_kernel import STEPS_CHUNK, steps_floor
+    from benchmarks.bench import naive_kernel_module
+
+    nk = naive_kernel_module()
+    STEPS_CHUNK, steps_floor = nk.STEPS_CHUNK, nk.steps_floor
 
     model = chain() if env == "chain" else hallway()
     sampler = SaemSampler(model, delta=0.99 if env == "hallway" else None)
