@@ -2,6 +2,13 @@
 
 Measured side by side in one run (see ``benchmarks/README.md`` for what each number means):
 
+* ``side_by_side`` -- one thread, pinned to one CPU, m = 1e4 and 1e5: the kernel
+  (``drivers.statistic_serial``), its step alone (``naive_kernel.steps_floor``), the RNG
+  floor (its xoshiro256** drawing the same words), a straightforward Numba version and the
+  plain-Python reference, timed in the same rounds; ns/step, steps/s and ratios.
+* ``saem_iterations`` -- SAEM iterations per second of :func:`run_saem` (learning only) at
+  m = 10, 100, 1000, against the same iterations written as a Python loop.
+* ``memory`` -- bytes of the packed alias tables per non-zero.
 * ``throughput`` -- SAEM statistic (eq. 38) env steps per second on the chain
   (``delta = gamma``) and Hallway (``delta = 0.99``), uniform policy, ``m`` in
   {10, 100, 1000, 10000}: the Numba kernel (:meth:`SaemSampler.statistic`, 1 thread and
