@@ -653,7 +653,7 @@ def bench_side_by_side(rows: Rows, cfg: Config, models: dict) -> None:
     the words the kernel drew, per trajectory stream (:func:`naive_kernel.words_floor`);
     ``reference``: plain Python on ``cfg.reference_cap`` trajectories, rate extrapolated.
 
-    The process is pinned to one CPU. ``steps`` (:func:`naive_kernel.steps_floor`) is the
+    The calling thread is pinned to one CPU. ``steps`` (:func:`naive_kernel.steps_floor`) is the
     kernel's own step without its bookkeeping, timed in the same rounds: this guest's
     speed drifts by up to 1.7x between phases of tens of seconds (``benchmarks/README.md``),
     and the ratios between contenders of one round are steadier than their absolute times.
