@@ -21,7 +21,8 @@ import math
 import numpy as np
 from numba import njit
 
-from saem_repro.sampling.kernels import LANES, _block_lengths, _geometry, _next, _seed, _start, _step
+from saem_repro.sampling.kernels import LANES, _block_lengths, _geometry, _start, _step
+from saem_repro.sampling.rng import next_word, stream_state
 
 
 @njit(cache=True)
@@ -92,9 +93,9 @@ def words_floor(key, counts):
     generator), for every ``i``; returns their XOR."""
     acc = np.uint64(0)
     for i in range(counts.size):
-        r0, r1, r2, r3 = _seed(key, i)
+        r0, r1, r2, r3 = stream_state(key, i)
         for _ in range(counts[i]):
-            w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+            w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
             acc ^= w
     return acc
 

@@ -70,7 +70,7 @@ from numba import njit, prange
 
 from saem_repro.errors import ArgumentError, check_int, check_real
 from saem_repro.models.tabular import TabularModel
-from saem_repro.sampling.kernels import _next, _seed, _to_unit
+from saem_repro.sampling.rng import next_word, stream_state, to_unit
 
 __all__ = [
     "SparseModel",
@@ -615,17 +615,17 @@ def _simulate_block(lo, hi, key, horizon, with_o0, alphas, alpha_actions, sim, o
     mark = np.zeros(S, dtype=np.bool_)
     touched = np.empty(S, dtype=np.int64)
     for i in range(lo, hi):
-        s0, s1, s2_, s3 = _seed(key, i)
-        w, s0, s1, s2_, s3 = _next(s0, s1, s2_, s3)
-        u = _to_unit(w)
+        s0, s1, s2_, s3 = stream_state(key, i)
+        w, s0, s1, s2_, s3 = next_word(s0, s1, s2_, s3)
+        u = to_unit(w)
         s = _draw(start_ptr, start_idx, start_val, 0, u)
         b[:] = 0.0
         total = 0.0
         for k in range(S):
             b[k] = start_val_dense(start_ptr, start_idx, start_val, k)
         if with_o0:
-            w, s0, s1, s2_, s3 = _next(s0, s1, s2_, s3)
-            u = _to_unit(w)
+            w, s0, s1, s2_, s3 = next_word(s0, s1, s2_, s3)
+            u = to_unit(w)
             o = _draw(z_ptr, z_idx, z_val, s, u)
             for k in range(S):
                 b[k] *= Z0[k, o]
@@ -639,13 +639,13 @@ def _simulate_block(lo, hi, key, horizon, with_o0, alphas, alpha_actions, sim, o
         for _t in range(horizon):
             _, j = _argmax_dot(alphaT, n_alpha, b, supp, ns, tmp)
             a = alpha_actions[j]
-            w, s0, s1, s2_, s3 = _next(s0, s1, s2_, s3)
-            u = _to_unit(w)
+            w, s0, s1, s2_, s3 = next_word(s0, s1, s2_, s3)
+            u = to_unit(w)
             s_next = _draw(p_ptr, p_idx, p_val, a * S + s, u)
             ret += disc * R[a, s, s_next]
             disc *= gamma
-            w, s0, s1, s2_, s3 = _next(s0, s1, s2_, s3)
-            u = _to_unit(w)
+            w, s0, s1, s2_, s3 = next_word(s0, s1, s2_, s3)
+            u = to_unit(w)
             o = _draw(o_ptr, o_idx, o_val, a * S + s_next, u)
             s = s_next
             n_t = _propagate(b, supp, ns, a, S, p_ptr, p_idx, p_val, pa, mark, touched)
@@ -1217,7 +1217,7 @@ def simulate_greedy(
     ``sum_{t<H} gamma^t R[u_t, x_t, x_{t+1}]``.
 
     Episode ``i`` draws from the project's xoshiro256** stream ``i`` under a key derived
-    from ``seed`` (:mod:`saem_repro.sampling.kernels`' ``_seed``/``_next``, a word ``w``
+    from ``seed`` (:mod:`saem_repro.sampling.rng`' ``stream_state``/``next_word``, a word ``w``
     read as the uniform ``(w >> 11) 2^-53``): one uniform for
     ``x_0``, one for ``o_0`` (convention ``"o0"`` only), then per step one for ``x_{t+1}``
     and one for ``o_{t+1}``. The half-width is ``1.96 s / sqrt(n)``; the truncation bound

@@ -59,7 +59,6 @@ from saem_repro.sampling.kernels import (
     _geometry,
     _joint_csr,
     _n_blocks,
-    _next,
     block_plan,
     block_range,
     dense_rows_csr,
@@ -68,6 +67,7 @@ from saem_repro.sampling.kernels import (
     narrow_width,
     pack_table,
 )
+from saem_repro.sampling.rng import next_word
 
 _U1 = np.uint64(1)
 
@@ -154,7 +154,7 @@ def _fsc_step(me, rw, pe, geo, ratio, lane, bufs, checked):
         return lane
     pi_buf, eta_buf, w_buf = bufs
     n_states = geo[0]
-    w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+    w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
     row = a * n_states + s
     s2 = _draw(me, geo[4] + row * geo[5], geo[5], w)
     pos = base + np.uint64(t)
@@ -164,7 +164,7 @@ def _fsc_step(me, rw, pe, geo, ratio, lane, bufs, checked):
     if not checked or t < T:
         obs_kind = geo[1]
         n_nodes = geo[19]
-        w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+        w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
         if n_nodes == 1 and obs_kind == OBS_JOINT:
             xa = _draw(pe, geo[13] + s2 * geo[14], geo[14], w)
             x = xa >> geo[10]
@@ -176,11 +176,11 @@ def _fsc_step(me, rw, pe, geo, ratio, lane, bufs, checked):
             else:
                 orow = s2 if obs_kind == OBS_JOINT else a * n_states + s2
                 x = _draw(me, geo[6] + orow * geo[7], geo[7], w)
-                w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+                w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
             prev = n
             if n_nodes > 1:
                 n = _draw(pe, geo[15] + (prev * n_obs + x) * geo[16], geo[16], w)
-                w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+                w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
             eta_buf[pos + _U1] = np.int32((prev * n_obs + x) * n_nodes + n)
             a = _draw(pe, geo[11] + (n * n_obs + x) * geo[12], geo[12], w)
     return (j, t + 1, T, s2, x, a, n, first, bpow * ratio, base, r0, r1, r2, r3)
@@ -189,17 +189,17 @@ def _fsc_step(me, rw, pe, geo, ratio, lane, bufs, checked):
 @njit(cache=True, _nrt=False)
 def _fsc_start(me, pe, geo, j, base, T, r0, r1, r2, r3):
     """A lane at step 0: ``x_0``, ``o_0`` (POMDP), ``n_0`` (``N > 1``), ``u_0``."""
-    w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+    w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
     s = _draw(me, geo[2], geo[3], w)
     x = s
     if geo[1] != OBS_NONE:
-        w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+        w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
         x = _draw(me, geo[8] + s * geo[9], geo[9], w)
     n = np.uint64(0)
     if geo[19] > 1:
-        w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+        w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
         n = _draw(pe, geo[17] + x * geo[18], geo[18], w)
-    w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+    w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
     a = _draw(pe, geo[11] + (n * geo[20] + x) * geo[12], geo[12], w)
     first = x * geo[19] + n
     return (j, np.int64(0), T, s, x, a, n, first, 1.0, base, r0, r1, r2, r3)

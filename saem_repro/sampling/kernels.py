@@ -81,6 +81,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, prange
 
+from saem_repro.sampling.rng import next_word, stream_state, to_unit
+
 #: Variant codes shared with :mod:`saem_repro.sampling.sampler`.
 VARIANT_INFINITE = 0  # eqs. 30-31, 38: T ~ (1-delta) delta^T, w_t = (gamma/delta)^t r_t
 VARIANT_FINITE = 1  # Section 5.1, eqs. 33-34: T = H, w_t = r_t / (H+1) folded into 1/(T+1)
@@ -154,71 +156,15 @@ class VariantParams(NamedTuple):
     horizon: int
 
 
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
-_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
-_MIX2 = np.uint64(0x94D049BB133111EB)
-# Separates the trajectory-index input of the seed hash from the key input.
-_INDEX_SALT = np.uint64(0xD1B54A32D192ED03)
-_TWO_POW_M53 = 1.0 / 9007199254740992.0
 _MASK32 = np.uint64(0xFFFFFFFF)
 _MASK16 = np.uint64(0xFFFF)
 _OVERFLOW = np.uint64(0xFFFFFFFF00000000)
 _U0 = np.uint64(0)
 _U1 = np.uint64(1)
-_U11 = np.uint64(11)
 _U16 = np.uint64(16)
 _U32 = np.uint64(32)
 #: Largest outcome index a packed column holds.
 MAX_OUTCOMES = 1 << 16
-
-
-# --------------------------------------------------------------------------------------
-# RNG
-# --------------------------------------------------------------------------------------
-@njit(cache=True, _nrt=False)
-def _mix(z):
-    """SplitMix64 finaliser: a bijective 64-bit mixing function."""
-    z = (z ^ (z >> np.uint64(30))) * _MIX1
-    z = (z ^ (z >> np.uint64(27))) * _MIX2
-    return z ^ (z >> np.uint64(31))
-
-
-@njit(cache=True, _nrt=False)
-def _seed(key, i):
-    """xoshiro256** state ``(s0, s1, s2, s3)`` of trajectory ``i`` under ``key``.
-
-    The trajectory seed ``h = mix(key ^ mix(i + salt))`` is expanded into four words by
-    the SplitMix64 sequence ``mix(h + k * golden)``, the seeding recommended for xoshiro.
-    """
-    h = _mix(key ^ _mix(np.uint64(i) + _INDEX_SALT))
-    return (
-        _mix(h + _GOLDEN),
-        _mix(h + _GOLDEN * np.uint64(2)),
-        _mix(h + _GOLDEN * np.uint64(3)),
-        _mix(h + _GOLDEN * np.uint64(4)),
-    )
-
-
-@njit(cache=True, _nrt=False, inline="always")
-def _next(s0, s1, s2, s3):
-    """One xoshiro256** step: ``(word, s0, s1, s2, s3)``."""
-    x = s1 * np.uint64(5)
-    x = (x << np.uint64(7)) | (x >> np.uint64(57))
-    result = x * np.uint64(9)
-    t = s1 << np.uint64(17)
-    s2 ^= s0
-    s3 ^= s1
-    s1 ^= s2
-    s0 ^= s3
-    s2 ^= t
-    s3 = (s3 << np.uint64(45)) | (s3 >> np.uint64(19))
-    return result, s0, s1, s2, s3
-
-
-@njit(cache=True, _nrt=False)
-def _to_unit(w):
-    """The top 53 bits of a word as a double in [0, 1) (int64 -> double is one instruction)."""
-    return float(np.int64(w >> _U11)) * _TWO_POW_M53
 
 
 # --------------------------------------------------------------------------------------
@@ -518,9 +464,9 @@ def _first_input(me, pe, geo, s, r0, r1, r2, r3):
     """``(x_0, u_0, rng)`` given ``x_0 = s``: ``o_0 ~ Z0[s]`` for a POMDP, then ``u_0 ~ pi[x_0]``."""
     x = s
     if geo[1] != OBS_NONE:
-        w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+        w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
         x = _draw(me, geo[8] + s * geo[9], geo[9], w)
-    w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+    w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
     a = _draw(pe, geo[11] + x * geo[12], geo[12], w)
     return x, a, r0, r1, r2, r3
 
@@ -542,7 +488,7 @@ def _step(me, rw, pe, geo, ratio, lane, bufs, checked):
         return lane
     xu_buf, w_buf = bufs
     n_states = geo[0]
-    w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+    w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
     row = a * n_states + s
     s2 = _draw(me, geo[4] + row * geo[5], geo[5], w)
     pos = base + np.uint64(t)
@@ -552,7 +498,7 @@ def _step(me, rw, pe, geo, ratio, lane, bufs, checked):
         # The next (input, action) given s_{t+1} = s2: the policy kind's step (see "How a
         # policy representation plugs in"). Written out here, not called: a call per step
         # costs more than the step's own arithmetic.
-        w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+        w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
         obs_kind = geo[1]
         if obs_kind == OBS_JOINT:
             xa = _draw(pe, geo[13] + s2 * geo[14], geo[14], w)
@@ -563,7 +509,7 @@ def _step(me, rw, pe, geo, ratio, lane, bufs, checked):
                 x = s2
             else:
                 x = _draw(me, geo[6] + (a * n_states + s2) * geo[7], geo[7], w)
-                w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+                w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
             a = _draw(pe, geo[11] + x * geo[12], geo[12], w)
     return (j, t + 1, T, s2, x, a, bpow * ratio, base, r0, r1, r2, r3)
 
@@ -571,7 +517,7 @@ def _step(me, rw, pe, geo, ratio, lane, bufs, checked):
 @njit(cache=True, _nrt=False)
 def _start(me, pe, geo, j, base, T, r0, r1, r2, r3):
     """A lane at step 0 of block-local trajectory ``j`` (its length ``T`` already drawn)."""
-    w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+    w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
     s = _draw(me, geo[2], geo[3], w)
     x, a, r0, r1, r2, r3 = _first_input(me, pe, geo, s, r0, r1, r2, r3)
     return (j, np.int64(0), T, s, x, a, 1.0, base, r0, r1, r2, r3)
@@ -637,14 +583,14 @@ def _block_lengths(key, lo, hi, var):
     lens = np.empty(n, dtype=np.int64)
     states = np.empty((n, 4), dtype=np.uint64)
     for j in range(n):
-        r0, r1, r2, r3 = _seed(key, lo + j)
+        r0, r1, r2, r3 = stream_state(key, lo + j)
         if var.code == VARIANT_FINITE:
             T = np.int64(var.horizon)
         else:
-            w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+            w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
             # Inversion T = floor(log(1 - u) / log p); 1 - u >= 2^-53 bounds T (3655 for
             # p = 0.99), a truncation of probability below 1.2e-16.
-            T = np.int64(math.floor(math.log1p(-_to_unit(w)) / var.log_length))
+            T = np.int64(math.floor(math.log1p(-to_unit(w)) / var.log_length))
         lens[j] = T
         states[j, 0] = r0
         states[j, 1] = r1
@@ -821,9 +767,9 @@ def trajectories(model, pol, var, key, m, offsets):
 def words(key, i, n):
     """The first ``n`` words of trajectory stream ``i`` under ``key`` (tests, benchmarks)."""
     out = np.empty(n, dtype=np.uint64)
-    r0, r1, r2, r3 = _seed(key, i)
+    r0, r1, r2, r3 = stream_state(key, i)
     for j in range(n):
-        out[j], r0, r1, r2, r3 = _next(r0, r1, r2, r3)
+        out[j], r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
     return out
 
 
@@ -831,10 +777,10 @@ def words(key, i, n):
 def uniforms(key, i, n):
     """The first ``n`` words of stream ``i`` as doubles ``(w >> 11) 2^-53`` in [0, 1)."""
     out = np.empty(n)
-    r0, r1, r2, r3 = _seed(key, i)
+    r0, r1, r2, r3 = stream_state(key, i)
     for j in range(n):
-        w, r0, r1, r2, r3 = _next(r0, r1, r2, r3)
-        out[j] = _to_unit(w)
+        w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
+        out[j] = to_unit(w)
     return out
 
 

@@ -3,8 +3,8 @@
 Every method consumes the same kind of data as SAEM, drawn with the project's sampling
 primitives (:mod:`saem_repro.sampling.kernels`, imported, not copied): episodes
 ``i = 0, 1, ...`` that start from the start distribution, each drawn from its own
-xoshiro256** stream ``_seed(key, i)`` / ``_next``, with a geometric length
-``T ~ (1 - delta) delta^T`` (the first word of the stream, converted by ``_to_unit``, the
+xoshiro256** stream ``stream_state(key, i)`` / ``next_word``, with a geometric length
+``T ~ (1 - delta) delta^T`` (the first word of the stream, converted by ``to_unit``, the
 inversion of the kernels' ``_block_lengths``) and the model's packed alias tables
 (:class:`~saem_repro.sampling.kernels.ModelTables`, drawn with ``_draw``). Words per
 episode, in SAEM's order: ``T``, ``x_0`` (start table), for a POMDP ``o_0`` (table
@@ -79,10 +79,8 @@ from saem_repro.sampling.kernels import (
     OBS_ACTION,
     OBS_NONE,
     _draw,
-    _next,
-    _seed,
-    _to_unit,
 )
+from saem_repro.sampling.rng import next_word, stream_state, to_unit
 
 MC = 0
 QLEARNING = 1
@@ -196,9 +194,9 @@ def run_episodes(
     a = 0
     i = first_episode
     while i < stop_episode:
-        s0, s1, s2, s3 = _seed(key, i)
-        w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-        T = np.int64(math.floor(math.log1p(-_to_unit(w)) / log_delta))
+        s0, s1, s2, s3 = stream_state(key, i)
+        w, s0, s1, s2, s3 = next_word(s0, s1, s2, s3)
+        T = np.int64(math.floor(math.log1p(-to_unit(w)) / log_delta))
         if steps_done + T + 1 > stop_at:
             break
         if T + 1 > cap:
@@ -206,10 +204,10 @@ def run_episodes(
             buf_x = np.empty(cap, dtype=np.int64)
             buf_u = np.empty(cap, dtype=np.int64)
             buf_r = np.empty(cap)
-        w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+        w, s0, s1, s2, s3 = next_word(s0, s1, s2, s3)
         s = np.int64(_draw(me, start_off, start_w, w))
         if is_pomdp:
-            w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+            w, s0, s1, s2, s3 = next_word(s0, s1, s2, s3)
             x = np.int64(_draw(me, z_off + np.uint64(s) * z_w, z_w, w))
         else:
             x = s
@@ -220,28 +218,28 @@ def run_episodes(
                 trace_action[traced[k]] = -1
             n_traced = 0
             behaviour_row(KIND_EPSILON, param, q, x, n_actions, p)
-            w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-            u = _to_unit(w)
+            w, s0, s1, s2, s3 = next_word(s0, s1, s2, s3)
+            u = to_unit(w)
             a = draw_action(p, n_actions, u)
         if per_episode:
             for y in range(n_inputs_actions // n_actions):
                 behaviour_row(kind, param, q, y, n_actions, policy[y * n_actions : (y + 1) * n_actions])
         for t in range(T + 1):
             if per_episode:
-                w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                u = _to_unit(w)
+                w, s0, s1, s2, s3 = next_word(s0, s1, s2, s3)
+                u = to_unit(w)
                 a = draw_action(policy[x * n_actions : (x + 1) * n_actions], n_actions, u)
             elif method != SARSA:
                 behaviour_row(kind, param, q, x, n_actions, p)
-                w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                u = _to_unit(w)
+                w, s0, s1, s2, s3 = next_word(s0, s1, s2, s3)
+                u = to_unit(w)
                 a = draw_action(p, n_actions, u)
-            w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+            w, s0, s1, s2, s3 = next_word(s0, s1, s2, s3)
             row = a * n_states + s
             s_next = np.int64(_draw(me, p_off + np.uint64(row) * p_w, p_w, w))
             r = r01[row * n_states + s_next]
             if is_pomdp:
-                w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                w, s0, s1, s2, s3 = next_word(s0, s1, s2, s3)
                 x_next = np.int64(_draw(me, o_off + np.uint64(a * o_row_a + s_next) * o_w, o_w, w))
             else:
                 x_next = s_next
@@ -259,8 +257,8 @@ def run_episodes(
                 behaviour_row(KIND_EPSILON, param, q, x_next, n_actions, p_next)
                 nb = x_next * n_actions
                 if t < T:
-                    w, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                    u = _to_unit(w)
+                    w, s0, s1, s2, s3 = next_word(s0, s1, s2, s3)
+                    u = to_unit(w)
                     a_next = draw_action(p_next, n_actions, u)
                     target = q[nb + a_next]
                 else:
