@@ -1,4 +1,14 @@
-"""Shared test configuration: where the canonical reference models live.
+"""Shared test configuration: the two tiers, Hypothesis' profiles, where the canonical
+reference models live, random models, and the one quick-workflow run.
+
+Tiers: ``python -m pytest`` runs the fast tier (every test not marked ``slow``);
+``python -m pytest -m slow`` runs the full tier's tests (workflow runs, kill/resume,
+determinism across cores, SLURM, soak, notebooks, benchmarks, the wheel, many-seed
+statistics). CI runs both. Notebooks (``notebooks/*.ipynb``, executed by nbmake) are
+marked ``slow`` here.
+
+Hypothesis: the ``dev`` profile (the default) runs a fraction of each property test's
+examples (:func:`budget.examples`); ``HYPOTHESIS_PROFILE=ci`` runs them all.
 
 The reference ``.pomdp`` files are not part of the repository; they sit in
 ``../shared/data`` next to the checkout (and always in CI). Point ``SAEM_REPRO_SHARED_DATA``
@@ -13,9 +23,27 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from budget import HYPOTHESIS_PROFILE
+from hypothesis import HealthCheck, settings
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = Path(os.environ.get("SAEM_REPRO_SHARED_DATA", REPO_ROOT.parent / "shared" / "data"))
+
+
+settings.register_profile(
+    "ci", deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow]
+)
+settings.register_profile(
+    "dev", deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow]
+)
+settings.load_profile(HYPOTHESIS_PROFILE)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Executed notebooks belong to the full tier."""
+    for item in items:
+        if item.path.suffix == ".ipynb":
+            item.add_marker(pytest.mark.slow)
 
 
 def shared_file(name: str) -> Path:
@@ -73,13 +101,16 @@ def random_policy(model, seed):
 @pytest.fixture(scope="session")
 def quick_workflow_run(tmp_path_factory):
     """``snakemake --cores 2 --configfile config/quick.yaml`` in a temporary copy of the
-    workflow, run once for the session and shared (read-only) by the workflow, determinism,
-    soak and SLURM tests. Returns ``(workdir, wall seconds)``."""
+    workflow holding the committed default figures, run once for the session and shared
+    (read-only) by every test that reads its outputs (workflow, determinism, soak, SLURM).
+    Returns ``(workdir, wall seconds)``."""
+    import shutil
     import time
 
-    from workflow_helpers import QUICK, copy_workflow, snakemake
+    from workflow_helpers import QUICK, REPO, copy_workflow, snakemake
 
     workdir = copy_workflow(tmp_path_factory.mktemp("quick"))
+    shutil.copytree(REPO / "figures", workdir / "figures")
     t0 = time.perf_counter()
     proc = snakemake(workdir, "--cores", "2", "--configfile", QUICK)
     elapsed = time.perf_counter() - t0

@@ -1,4 +1,5 @@
-"""Fuzzed inputs (Hypothesis), with bounded example counts (about 20 s in all):
+"""Fuzzed inputs (Hypothesis), with bounded example counts (full counts under the ``ci``
+profile, a fifth locally: tests/budget.py):
 
 * random mutations of valid ``.pomdp`` files (truncation, deleted/duplicated/swapped
   tokens, bad names, huge numbers, NaN/inf, non-UTF-8 bytes) either read as a valid model
@@ -20,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from budget import examples
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -32,7 +34,7 @@ from saem_repro.workflow_config import check_config, check_schema
 
 REPO = Path(__file__).resolve().parents[1]
 FUZZ = settings(
-    max_examples=150,
+    max_examples=examples(150),
     deadline=None,
     derandomize=True,
     database=None,
@@ -204,7 +206,7 @@ def random_model(draw) -> TabularModel:
 
 
 @settings(
-    max_examples=40,
+    max_examples=examples(40),
     deadline=None,
     derandomize=True,
     database=None,
@@ -299,7 +301,7 @@ def broken_config(draw) -> tuple[dict, str]:
     return config, ".".join(str(p) for p in path)
 
 
-@settings(max_examples=200, deadline=None, derandomize=True, database=None)
+@settings(max_examples=examples(200), deadline=None, derandomize=True, database=None)
 @given(case=broken_config())
 def test_invalid_configurations_are_refused_at_start_up(case):
     config, where = case

@@ -13,9 +13,9 @@ the package under test is the one installed in this environment.
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import math
 import os
-import shutil
 import signal
 import time
 from pathlib import Path
@@ -53,20 +53,8 @@ def _quick_config() -> dict:
     return yaml.safe_load((REPO / QUICK).read_text())
 
 
-@pytest.fixture(scope="module")
-def quick_run(tmp_path_factory):
-    """The quick DAG, run once for the module, in a copy holding the committed default figures."""
-    workdir = _copy_workflow(tmp_path_factory.mktemp("quick"))
-    shutil.copytree(REPO / "figures", workdir / "figures")
-    t0 = time.perf_counter()
-    proc = _snakemake(workdir, "--cores", "2", "--configfile", QUICK)
-    elapsed = time.perf_counter() - t0
-    assert proc.returncode == 0, proc.stderr[-4000:]
-    return workdir, elapsed
-
-
-def test_quick_dag_produces_every_target(quick_run):
-    workdir, elapsed = quick_run
+def test_quick_dag_produces_every_target(quick_workflow_run):
+    workdir, elapsed = quick_workflow_run
     missing = [str(p.relative_to(workdir)) for p in _targets(workdir, _quick_config()) if not p.is_file()]
     assert not missing
     empty = [str(p.relative_to(workdir)) for p in _targets(workdir, _quick_config()) if p.stat().st_size == 0]
@@ -83,11 +71,11 @@ def test_quick_dag_produces_every_target(quick_run):
     print(f"quick workflow: {elapsed:.1f} s")
 
 
-def test_quick_profile_leaves_the_default_outputs_alone(quick_run):
+def test_quick_profile_leaves_the_default_outputs_alone(quick_workflow_run):
     """The quick configuration writes under results/quick and figures/quick only: the
     committed default figures are byte-identical afterwards and results/ has no default
     tables."""
-    workdir, _ = quick_run
+    workdir, _ = quick_workflow_run
     for committed in (REPO / "figures").iterdir():
         if committed.is_file():
             assert (workdir / "figures" / committed.name).read_bytes() == committed.read_bytes(), (
@@ -110,8 +98,8 @@ def test_config_numbers_from_the_command_line(tmp_path):
     assert "results/custom-" in proc.stdout and "results/runs/" not in proc.stdout
 
 
-def test_quick_curves_and_final_are_consistent_with_the_runs(quick_run):
-    workdir, _ = quick_run
+def test_quick_curves_and_final_are_consistent_with_the_runs(quick_workflow_run):
+    workdir, _ = quick_workflow_run
     config = _quick_config()
     curves = pd.read_csv(workdir / QRES / "curves.csv")
     assert list(curves.columns[:8]) == ["env", "m", "iteration", "mean", "std", "min", "max", "n"]
@@ -146,8 +134,8 @@ QUICK_CURVES = REPO / "tests" / "data" / "quick_curves.csv"
 CURVES_RTOL = 1e-9
 
 
-def test_quick_curves_match_the_committed_reference(quick_run):
-    workdir, _ = quick_run
+def test_quick_curves_match_the_committed_reference(quick_workflow_run):
+    workdir, _ = quick_workflow_run
     got = pd.read_csv(workdir / QRES / "curves.csv")
     want = pd.read_csv(QUICK_CURVES)
     key = ["env", "m", "iteration", "n"]
@@ -157,9 +145,9 @@ def test_quick_curves_match_the_committed_reference(quick_run):
     )
 
 
-def test_curve_comparison_detects_a_small_change(quick_run):
+def test_curve_comparison_detects_a_small_change(quick_workflow_run):
     """The comparison above has teeth: a 1e-6 relative change of one value fails it."""
-    workdir, _ = quick_run
+    workdir, _ = quick_workflow_run
     want = pd.read_csv(QUICK_CURVES)
     got = want.copy()
     got.loc[len(got) // 2, "mean"] *= 1 + 1e-6
@@ -167,8 +155,8 @@ def test_curve_comparison_detects_a_small_change(quick_run):
         pd.testing.assert_frame_equal(got, want, check_exact=False, rtol=CURVES_RTOL, atol=0.0)
 
 
-def test_quick_theorem1_table_shows_the_identity(quick_run):
-    workdir, _ = quick_run
+def test_quick_theorem1_table_shows_the_identity(quick_workflow_run):
+    workdir, _ = quick_workflow_run
     table = pd.read_csv(workdir / QRES / "theorem1.csv")
     assert set(table["env"]) == {"chain", "hallway"}
     # Theorem 1: p(R=1) / V = 1 - gamma/delta, to ~1e-10 (the truncation bound is far below).
@@ -178,8 +166,8 @@ def test_quick_theorem1_table_shows_the_identity(quick_run):
     assert "\\begin{tabular}" in (workdir / QRES / "theorem1.tex").read_text()
 
 
-def test_quick_summary_has_a_verdict_for_each_claim(quick_run):
-    workdir, _ = quick_run
+def test_quick_summary_has_a_verdict_for_each_claim(quick_workflow_run):
+    workdir, _ = quick_workflow_run
     text = (workdir / QRES / "summary.md").read_text()
     for needle in ("m = 50", "m = 10", "m = 1000", "m = 100"):
         assert needle in text
@@ -208,17 +196,24 @@ def _readme_commands() -> list[list[str]]:
     return [shlex.split(line, comments=True) for line in lines if line.startswith("snakemake ")]
 
 
-def test_readme_snakemake_commands_are_valid(tmp_path):
-    """Each snakemake command the README shows builds its DAG (dry run, -n) in a copy."""
-    commands = _readme_commands()
-    assert len(commands) >= 4
+def test_the_readme_shows_snakemake_commands():
+    assert len(_readme_commands()) >= 4
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [a for a in _readme_commands() if "--rulegraph" not in a and "--unlock" not in a],
+    ids=lambda a: " ".join(a[1:]),
+)
+def test_readme_snakemake_commands_are_valid(tmp_path, argv):
+    """Each snakemake command the README shows builds its DAG (dry run, -n) in a copy.
+    The SLURM profile's commands need the ``cluster`` extra; without it they skip."""
+    if "profiles/slurm" in argv and importlib.util.find_spec("snakemake_executor_plugin_slurm") is None:
+        pytest.skip('snakemake-executor-plugin-slurm is not installed (pip install -e ".[cluster]")')
     workdir = _copy_workflow(tmp_path)
-    for argv in commands:
-        if "--rulegraph" in argv or "--unlock" in argv:
-            continue
-        proc = _snakemake(workdir, *argv[1:], "-n", timeout=180)
-        assert proc.returncode == 0, (argv, proc.stderr[-2000:])
-        assert "Nothing to be done" not in proc.stdout + proc.stderr  # a fresh copy: every job is due
+    proc = _snakemake(workdir, *argv[1:], "-n", timeout=180)
+    assert proc.returncode == 0, (argv, proc.stderr[-2000:])
+    assert "Nothing to be done" not in proc.stdout + proc.stderr  # a fresh copy: every job is due
 
 
 def test_example_with_a_pomdp_file_runs_end_to_end(tmp_path):
@@ -314,12 +309,12 @@ def _comparable(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 @pytest.mark.parametrize("how", ["sigterm", "sigkill"])
-def test_killed_run_resumes_without_redoing_finished_jobs(tmp_path, quick_run, how):
+def test_killed_run_resumes_without_redoing_finished_jobs(tmp_path, quick_workflow_run, how):
     """``kill`` (SIGTERM) lets Snakemake clean up; SIGKILL of the whole process group is a
     power cut that leaves Snakemake's lock behind, removed by ``snakemake --unlock``
     (README). Either way the re-run completes, redoes no finished job and reproduces the
     uninterrupted results exactly."""
-    reference_dir, _ = quick_run
+    reference_dir, _ = quick_workflow_run
     workdir = _copy_workflow(tmp_path)
     config = _quick_config()
     runs = [workdir / p for p in run_targets(config)]
