@@ -1,4 +1,5 @@
-"""The benchmark suite's side-by-side section (``benchmarks/bench.py``), test-sized.
+"""The benchmark suite's side-by-side section (``benchmarks/suite/side_by_side.py``, run by
+``benchmarks/bench.py``), test-sized; part of the full tier (``slow``).
 
 Speed is what the benchmark measures, not what these tests check: they check that the
 section times every contender and leaves every thread of the process on the CPUs it had
@@ -36,6 +37,7 @@ print(json.dumps({"allowed": allowed, "threads": threads, "best": best.to_dict()
 """
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="CPU affinity is Linux-only")
 def test_side_by_side_times_every_contender_and_restores_every_threads_cpus():
     out = subprocess.run(
