@@ -1,0 +1,259 @@
+"""Upper bounds: the fast informed bound and its sawtooth tightening at belief points.
+
+Every iterate of either is an upper bound on ``V*``; both start from bounds that hold
+(``max r / (1 - gamma)``, resp. the fast informed bound) and only move down.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from numba import njit
+
+from saem_repro.models.tabular import TabularModel
+from saem_repro.planners.perseus.backup import O_entry, _clear, _propagate, _support
+from saem_repro.planners.perseus.sparse import (
+    NEG_INF,
+    SparseModel,
+    _check_beliefs,
+    _csr_support,
+    _kernel_args_no_ao,
+    sparse_model,
+)
+
+
+@njit(cache=True)
+def _fib(Q, tol, max_sweeps, S, A, n_obs, gamma, r, p_ptr, p_idx, p_val, o_ptr, o_idx, o_val):
+    """Fast informed bound sweeps (Jacobi, from an upper bound): ``(Q, sweeps)``."""
+    Qn = np.empty_like(Q)
+    acc = np.empty((n_obs, A))
+    sweeps = 0
+    while sweeps < max_sweeps:
+        delta = 0.0
+        for s in range(S):
+            for a in range(A):
+                acc[:, :] = 0.0
+                row = a * S + s
+                for j in range(p_ptr[row], p_ptr[row + 1]):
+                    s2 = p_idx[j]
+                    p = p_val[j]
+                    row2 = a * S + s2
+                    for jj in range(o_ptr[row2], o_ptr[row2 + 1]):
+                        w = p * o_val[jj]
+                        o = o_idx[jj]
+                        for a2 in range(A):
+                            acc[o, a2] += w * Q[s2, a2]
+                tot = 0.0
+                for o in range(n_obs):
+                    m = acc[o, 0]
+                    for a2 in range(1, A):
+                        if acc[o, a2] > m:
+                            m = acc[o, a2]
+                    tot += m
+                v = r[s, a] + gamma * tot
+                d = abs(v - Q[s, a])
+                if d > delta:
+                    delta = d
+                Qn[s, a] = v
+        Q[:, :] = Qn
+        sweeps += 1
+        if delta <= tol:
+            break
+    return sweeps
+
+
+@njit(cache=True)
+def _sawtooth_value(b, supp, n_supp, corner, pts, pt_ptr, pt_idx, pt_gap, n_pts, fib_q, A):
+    """Upper bound at ``b``: ``min(FIB(b), c.b + min_k phi_k(b) gap_k)`` with
+    ``phi_k(b) = min_{s in supp b_k} b(s) / b_k(s)`` and ``gap_k = v_k - c.b_k <= 0``."""
+    cb = 0.0
+    for k in range(n_supp):
+        s = supp[k]
+        cb += corner[s] * b[s]
+    best = 0.0
+    for k in range(n_pts):
+        gap = pt_gap[k]
+        if gap >= best:
+            continue
+        phi = np.inf
+        for j in range(pt_ptr[k], pt_ptr[k + 1]):
+            s = pt_idx[j]
+            ratio = b[s] / pts[k, s]
+            if ratio < phi:
+                phi = ratio
+                if phi == 0.0:
+                    break
+        v = phi * gap
+        if v < best:
+            best = v
+    fib = NEG_INF
+    for a in range(A):
+        acc = 0.0
+        for k in range(n_supp):
+            s = supp[k]
+            acc += b[s] * fib_q[s, a]
+        if acc > fib:
+            fib = acc
+    return min(fib, cb + best)
+
+
+@njit(cache=True)
+def _sawtooth_backup(b, supp, ns, corner, pts, pt_ptr, pt_idx, gap, fib_q, model, ws):
+    """``max_a [r(b,a) + gamma sum_o P(o|b,a) UB(tau(b,a,o))]`` at the belief ``b`` with
+    support ``supp[:ns]``, ``UB`` the sawtooth bound of :func:`_sawtooth_value`. ``ws`` is
+    the workspace ``(pa, mark, touched, nb, nsupp, prob)`` of :func:`_sawtooth_sweeps`."""
+    S, A, n_obs, gamma, r, p_ptr, p_idx, p_val, o_ptr, o_idx, o_val = model
+    pa, mark, touched, nb, nsupp, prob = ws
+    n_pts = pts.shape[0]
+    best = NEG_INF
+    for a in range(A):
+        n_t = _propagate(b, supp, ns, a, S, p_ptr, p_idx, p_val, pa, mark, touched)
+        for o in range(n_obs):
+            prob[o] = 0.0
+        for t in range(n_t):
+            s2 = touched[t]
+            row = a * S + s2
+            for j in range(o_ptr[row], o_ptr[row + 1]):
+                prob[o_idx[j]] += pa[s2] * o_val[j]
+        val = 0.0
+        for q in range(ns):
+            s = supp[q]
+            val += b[s] * r[s, a]
+        fut = 0.0
+        for o in range(n_obs):
+            if prob[o] <= 0.0:
+                continue
+            m = 0
+            for t in range(n_t):
+                s2 = touched[t]
+                w = pa[s2] * O_entry(o_ptr, o_idx, o_val, a * S + s2, o)
+                if w > 0.0:
+                    nb[s2] = w / prob[o]
+                    nsupp[m] = s2
+                    m += 1
+            fut += prob[o] * _sawtooth_value(nb, nsupp, m, corner, pts, pt_ptr, pt_idx, gap, n_pts, fib_q, A)
+            for q in range(m):
+                nb[nsupp[q]] = 0.0
+        _clear(pa, mark, touched, n_t)
+        val += gamma * fut
+        if val > best:
+            best = val
+    return best
+
+
+@njit(cache=True)
+def _corner_gap(b, supp, ns, corner, value):
+    """``min(value - c . b, 0)``: the gap of a point below the corner plane."""
+    cb = 0.0
+    for q in range(ns):
+        s = supp[q]
+        cb += corner[s] * b[s]
+    return min(value - cb, 0.0)
+
+
+@njit(cache=True)
+def _sawtooth_sweeps(pts, pt_ptr, pt_idx, values, corner, fib_q, max_sweeps, tol, model):
+    """Gauss-Seidel upper-bound backups at the points (HSVI-style sawtooth, Hauskrecht 2000):
+    ``v_k <- min(v_k, max_a [r(b_k,a) + gamma sum_o P(o|b_k,a) UB(tau(b_k,a,o))])``. Every
+    update keeps ``v_k >= V*(b_k)`` because the backup of an upper bound is one.
+    ``model`` is :attr:`SparseModel.kernel_args`."""
+    S = model[0]
+    n_obs = model[2]
+    n_pts = pts.shape[0]
+    gap = np.empty(n_pts)
+    for k in range(n_pts):
+        lo = pt_ptr[k]
+        gap[k] = _corner_gap(pts[k], pt_idx[lo : pt_ptr[k + 1]], pt_ptr[k + 1] - lo, corner, values[k])
+    ws = (
+        np.zeros(S),
+        np.zeros(S, dtype=np.bool_),
+        np.empty(S, dtype=np.int64),
+        np.zeros(S),
+        np.empty(S, dtype=np.int64),
+        np.empty(n_obs),
+    )
+    sweeps = 0
+    while sweeps < max_sweeps:
+        delta = 0.0
+        for k in range(n_pts):
+            b = pts[k]
+            lo = pt_ptr[k]
+            ns = pt_ptr[k + 1] - lo
+            supp = pt_idx[lo : lo + ns]
+            best = _sawtooth_backup(b, supp, ns, corner, pts, pt_ptr, pt_idx, gap, fib_q, model, ws)
+            if best < values[k]:
+                d = values[k] - best
+                if d > delta:
+                    delta = d
+                values[k] = best
+                gap[k] = _corner_gap(b, supp, ns, corner, best)
+        sweeps += 1
+        if delta <= tol:
+            break
+    return sweeps
+
+
+def fast_informed_bound(
+    model: TabularModel | SparseModel, tol: float = 1e-9, max_sweeps: int = 100_000
+) -> np.ndarray:
+    """The fast informed bound ``Q`` (S, A) (module docstring); ``max_a b . Q[:, a] >= V*(b)``."""
+    sm = model if isinstance(model, SparseModel) else sparse_model(model)
+    r_max = float(sm.r.max())
+    Q = np.full((sm.S, sm.A), r_max / (1.0 - sm.gamma))
+    _fib(Q, tol, max_sweeps, *_kernel_args_no_ao(sm))
+    return Q
+
+
+def sawtooth_upper_bound(
+    model: TabularModel | SparseModel, points, Q=None, max_sweeps: int = 20, tol: float = 1e-9
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Tighten the fast informed bound at ``points`` (k, S) by sawtooth backups.
+
+    Returns ``(values (k,), corner (S,), Q (S, A))``; the upper bound at any belief ``b`` is
+    :func:`sawtooth_at` ``(b, ...)`` = ``min(max_a b.Q[:, a], c.b + min_k phi_k(b) (v_k - c.b_k))``
+    with corner values ``c(s) = max_a Q(s, a)`` (the bound at the belief ``e_s``).
+    """
+    sm = model if isinstance(model, SparseModel) else sparse_model(model)
+    pts = _check_beliefs(points, sm.S)
+    Q = fast_informed_bound(sm) if Q is None else np.ascontiguousarray(Q, dtype=np.float64)
+    values, corner = _sawtooth_run(sm, np.vstack([np.eye(sm.S), pts]), Q, max_sweeps, None, tol)
+    return values[sm.S :], corner, Q
+
+
+def _sawtooth_run(sm: SparseModel, pts, Q, max_sweeps: int, deadline=None, tol: float = 1e-9):
+    """Sawtooth sweeps over ``pts`` whose first ``S`` rows are the corners ``e_s``; after
+    each sweep the corner values become the backed-up ones (they bound every belief through
+    the interpolation). Stops after ``max_sweeps``, at convergence (no value moved by more
+    than ``tol`` relative) or after ``deadline`` (``time.perf_counter``; one sweep at least)."""
+    values = np.max(pts @ Q, axis=1)
+    corner = Q.max(axis=1)
+    ptr, idx = _csr_support(pts)
+    ka = _kernel_args_no_ao(sm)
+    sweep_time = 0.0
+    for k in range(max_sweeps):
+        if deadline is not None and k > 0 and time.perf_counter() + sweep_time > deadline:
+            break
+        before = values.copy()
+        ts = time.perf_counter()
+        _sawtooth_sweeps(pts, ptr, idx, values, corner, Q, 1, 0.0, ka)
+        sweep_time = time.perf_counter() - ts
+        corner = np.minimum(corner, values[: sm.S])
+        if np.max(before - values) <= tol * max(1.0, float(np.abs(values).max())):
+            break
+    return values, corner
+
+
+def sawtooth_at(beliefs, points, values, corner, Q) -> np.ndarray:
+    """The sawtooth upper bound (see :func:`sawtooth_upper_bound`) at each row of ``beliefs``."""
+    B = np.atleast_2d(np.asarray(beliefs, dtype=np.float64))
+    pts = np.asarray(points, dtype=np.float64)
+    ptr, idx = _csr_support(pts)
+    cb = pts @ corner
+    gap = np.minimum(np.asarray(values) - cb, 0.0)
+    out = np.empty(B.shape[0])
+    supp = np.empty(B.shape[1], dtype=np.int64)
+    for k, b in enumerate(B):
+        ns = _support(b, supp)
+        out[k] = _sawtooth_value(b, supp, ns, corner, pts, ptr, idx, gap, pts.shape[0], Q, Q.shape[1])
+    return out

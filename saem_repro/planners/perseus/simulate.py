@@ -1,0 +1,200 @@
+"""Monte Carlo value of the greedy policy of a vector set, with exact belief tracking.
+
+Episodes draw from the project's xoshiro256** streams (:mod:`saem_repro.sampling.rng`)
+in a parallel kernel whose result does not depend on the thread count.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from saem_repro.errors import ArgumentError, check_int
+from saem_repro.models.tabular import TabularModel
+from saem_repro.planners.perseus.backup import _argmax_dot, _clear, _propagate, _support
+from saem_repro.planners.perseus.sparse import CONVENTIONS, _check_alphas, _csr, sparse_model
+from saem_repro.sampling.rng import next_word, stream_state, to_unit
+
+
+@njit(cache=True)
+def _draw(ptr, idx, val, row, u):
+    """Inverse-CDF draw from CSR row ``row`` (rounding falls on the last positive entry)."""
+    lo = ptr[row]
+    hi = ptr[row + 1]
+    acc = 0.0
+    for j in range(lo, hi - 1):
+        acc += val[j]
+        if u < acc:
+            return idx[j]
+    return idx[hi - 1]
+
+
+@njit(cache=True)
+def _start_belief(sim, with_o0, b, s0, s1, s2_, s3):
+    """Draw ``x_0`` (and ``o_0`` if ``with_o0``) from the stream ``(s0..s3)`` and set ``b``
+    (S,) to the start belief ``start`` (times ``Z0[:, o_0]``, normalised): returns
+    ``(x_0, s0, s1, s2, s3)``. ``sim`` is the tuple of :func:`_simulate_block`."""
+    start_ptr, start_idx, start_val, z_ptr, z_idx, z_val, Z0 = (
+        sim[0],
+        sim[1],
+        sim[2],
+        sim[3],
+        sim[4],
+        sim[5],
+        sim[6],
+    )
+    S = b.size
+    w, s0, s1, s2_, s3 = next_word(s0, s1, s2_, s3)
+    u = to_unit(w)
+    s = _draw(start_ptr, start_idx, start_val, 0, u)
+    b[:] = 0.0
+    total = 0.0
+    for k in range(S):
+        b[k] = start_val_dense(start_ptr, start_idx, start_val, k)
+    if with_o0:
+        w, s0, s1, s2_, s3 = next_word(s0, s1, s2_, s3)
+        u = to_unit(w)
+        o = _draw(z_ptr, z_idx, z_val, s, u)
+        for k in range(S):
+            b[k] *= Z0[k, o]
+    for k in range(S):
+        total += b[k]
+    for k in range(S):
+        b[k] /= total
+    return s, s0, s1, s2_, s3
+
+
+@njit(cache=True)
+def _belief_update(b, supp, ns, a, o, S, O, p_ptr, p_idx, p_val, pa, mark, touched):
+    """``b <- tau(b, a, o)``, ``b'(s') ∝ O[a, s', o] sum_s b(s) P[a, s, s']``, in place on
+    the support ``supp[:ns]``; returns the new support size (``supp`` rewritten)."""
+    n_t = _propagate(b, supp, ns, a, S, p_ptr, p_idx, p_val, pa, mark, touched)
+    for k in range(ns):
+        b[supp[k]] = 0.0
+    total = 0.0
+    for t in range(n_t):
+        s2 = touched[t]
+        v = pa[s2] * O[a, s2, o]
+        b[s2] = v
+        total += v
+    _clear(pa, mark, touched, n_t)
+    ns = 0
+    for t in range(n_t):
+        s2 = touched[t]
+        if b[s2] > 0.0:
+            b[s2] /= total
+            supp[ns] = s2
+            ns += 1
+    return ns
+
+
+@njit(cache=True)
+def _simulate_block(lo, hi, key, horizon, with_o0, alphas, alpha_actions, sim, out):
+    """Episodes ``lo .. hi - 1`` of :func:`_simulate_kernel` into ``out[lo:hi]``; ``sim``
+    is the tuple :func:`simulate_greedy` builds (start and first-observation CSR rows,
+    ``Z0``, ``R``, ``O``, ``S``, ``gamma``, transition and observation CSR)."""
+    R, O, S, gamma, p_ptr, p_idx, p_val, o_ptr, o_idx, o_val = sim[7:]
+    n_alpha = alphas.shape[0]
+    alphaT = np.ascontiguousarray(alphas.T)
+    tmp = np.empty(n_alpha)
+    b = np.zeros(S)
+    supp = np.empty(S, dtype=np.int64)
+    pa = np.zeros(S)
+    mark = np.zeros(S, dtype=np.bool_)
+    touched = np.empty(S, dtype=np.int64)
+    for i in range(lo, hi):
+        s0, s1, s2_, s3 = stream_state(key, i)
+        s, s0, s1, s2_, s3 = _start_belief(sim, with_o0, b, s0, s1, s2_, s3)
+        ns = _support(b, supp)
+        ret = 0.0
+        disc = 1.0
+        for _t in range(horizon):
+            _, j = _argmax_dot(alphaT, n_alpha, b, supp, ns, tmp)
+            a = alpha_actions[j]
+            w, s0, s1, s2_, s3 = next_word(s0, s1, s2_, s3)
+            u = to_unit(w)
+            s_next = _draw(p_ptr, p_idx, p_val, a * S + s, u)
+            ret += disc * R[a, s, s_next]
+            disc *= gamma
+            w, s0, s1, s2_, s3 = next_word(s0, s1, s2_, s3)
+            u = to_unit(w)
+            o = _draw(o_ptr, o_idx, o_val, a * S + s_next, u)
+            s = s_next
+            ns = _belief_update(b, supp, ns, a, o, S, O, p_ptr, p_idx, p_val, pa, mark, touched)
+        out[i] = ret
+
+
+@njit(cache=True)
+def start_val_dense(ptr, idx, val, k):
+    """Entry ``k`` of CSR row 0 (the start distribution; tiny rows, linear scan)."""
+    for j in range(ptr[0], ptr[1]):
+        if idx[j] == k:
+            return val[j]
+    return 0.0
+
+
+#: Fixed number of simulation blocks: the per-episode returns do not depend on it, and
+#: they are summed in episode order, so the mean is bit-identical for any thread count.
+SIM_BLOCKS = 64
+
+
+@njit(parallel=True, cache=True)
+def _simulate_kernel(key, n_episodes, horizon, with_o0, alphas, alpha_actions, sim):
+    out = np.empty(n_episodes)
+    n_blocks = min(SIM_BLOCKS, n_episodes)
+    for blk in prange(n_blocks):
+        lo = (blk * n_episodes) // n_blocks
+        hi = ((blk + 1) * n_episodes) // n_blocks
+        _simulate_block(lo, hi, key, horizon, with_o0, alphas, alpha_actions, sim, out)
+    return out
+
+
+def default_horizon(model: TabularModel, rel_tol: float = 1e-4) -> int:
+    """Smallest ``H`` with ``gamma^H / (1 - gamma) <= rel_tol``: the truncation bias of a
+    discounted return over ``H`` steps is at most ``rel_tol * max|R|``."""
+    g = model.discount
+    return int(math.ceil(math.log(rel_tol * (1.0 - g)) / math.log(g)))
+
+
+def simulate_greedy(
+    model: TabularModel,
+    alphas,
+    actions,
+    n_episodes: int = 10_000,
+    seed: int = 0,
+    convention: str = "o0",
+    horizon: int | None = None,
+) -> tuple[float, float, float]:
+    """Simulate the greedy policy ``u_t = actions[argmax_i b_t . alphas[i]]`` with exact
+    belief tracking: ``(mean, 95 % half-width, truncation bound)`` of the discounted return
+    ``sum_{t<H} gamma^t R[u_t, x_t, x_{t+1}]``.
+
+    Episode ``i`` draws from the project's xoshiro256** stream ``i`` under a key derived
+    from ``seed`` (:mod:`saem_repro.sampling.rng`' ``stream_state``/``next_word``, a word ``w``
+    read as the uniform ``(w >> 11) 2^-53``): one uniform for
+    ``x_0``, one for ``o_0`` (convention ``"o0"`` only), then per step one for ``x_{t+1}``
+    and one for ``o_{t+1}``. The half-width is ``1.96 s / sqrt(n)``; the truncation bound
+    ``gamma^H max|R| / (1 - gamma)`` is returned separately.
+    """
+    from saem_repro.sampling.sampler import iteration_key
+
+    if convention not in CONVENTIONS:
+        raise ArgumentError(f"convention: expected one of {CONVENTIONS}, got {convention!r}")
+    n_episodes = check_int("n_episodes", n_episodes, low=2)
+    sm = sparse_model(model)
+    al = _check_alphas(alphas, sm.S)
+    acts = np.ascontiguousarray(actions, dtype=np.int64)
+    if acts.shape != (al.shape[0],) or acts.min() < 0 or acts.max() >= sm.A:
+        raise ArgumentError("actions: expected one action index in range per alpha vector")
+    H = default_horizon(model) if horizon is None else check_int("horizon", horizon, low=1)
+    key = np.uint64(iteration_key(seed, 0) ^ 0x5045525345555331)  # "PERSEUS1": a stream family of its own
+    # The CSR rows of the start distribution and of Z0, then the model (see _simulate_block).
+    sim = (*_csr(sm.start[None, :]), *_csr(sm.Z0), sm.Z0, sm.R, sm.O, sm.S, sm.gamma)
+    sim = sim + (sm.p_ptr, sm.p_idx, sm.p_val, sm.o_ptr, sm.o_idx, sm.o_val)
+    ret = _simulate_kernel(key, int(n_episodes), H, convention == "o0", al, acts, sim)
+    mean = float(np.mean(ret))
+    ci = 1.96 * float(np.std(ret, ddof=1)) / math.sqrt(ret.size)
+    trunc = model.discount**H * float(np.abs(model.R).max()) / (1.0 - model.discount)
+    return mean, ci, trunc
