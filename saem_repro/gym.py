@@ -122,8 +122,17 @@ class TabularPomdpEnv(gymnasium.Env):
 
 
 def _cumulative(p: np.ndarray) -> np.ndarray:
+    """Cumulative sums of the rows of ``p`` (..., n), each row normalised by its own total
+    (the sampling kernels' rule), and exactly 1 from the row's last positive entry on.
+
+    A uniform ``u`` in [0, 1) then lands (``searchsorted(cum, u, "right")``) on an entry
+    with positive mass only: ``cum`` is flat across zero entries and has reached 1 before
+    any trailing zeros. Rows that sum to exactly 1 keep their cumulative sums bit for bit.
+    """
     cum = np.cumsum(p, axis=-1)
-    cum[..., -1] = 1.0
+    total = cum[..., -1:]
+    cum = np.where(total == 1.0, cum, cum / total)
+    cum[cum >= cum[..., -1:]] = 1.0
     return cum
 
 

@@ -17,6 +17,22 @@ def start_beliefs(model: TabularModel) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray((joint[:, keep] / p_o[keep]).T), p_o[keep]
 
 
+def _draw(rng: np.random.Generator, p: np.ndarray) -> int:
+    """One index drawn from the row ``p`` (n,) normalised by its own total (the rule of
+    the sampling kernels' alias tables), by one uniform ``u = rng.random()``:
+    ``min {k : u < c_k}`` with ``c = cumsum(p) / sum(p)``.
+
+    This is ``Generator.choice(n, p=p)``'s algorithm (same uniform, same normalised
+    cumulative sums, same index), without its check that ``p`` sums to 1 within 1.5e-8,
+    which rejects rows a ``.pomdp`` file prints to six decimals. Only indices with
+    ``p_k > 0`` can come out: ``c`` is flat across a zero entry and the last positive
+    entry's ``c`` is exactly 1 > u.
+    """
+    cdf = np.cumsum(p)
+    cdf /= cdf[-1]
+    return int(cdf.searchsorted(rng.random(), side="right"))
+
+
 def _belief_key(b: np.ndarray) -> bytes:
     return np.round(b, 9).tobytes()
 
@@ -31,6 +47,7 @@ def collect_beliefs(
     probability ``explore`` and otherwise the action greedy for ``Q`` (default: the fast
     informed bound), so that both the neighbourhood of good behaviour and the rest of the
     reachable space are covered. NumPy ``Generator(seed)``: a pure function of the arguments.
+    Draws go through :func:`_draw`, so any row the model reader accepts can be sampled.
     """
     n_beliefs = check_int("n_beliefs", n_beliefs, low=1)
     rng = np.random.default_rng(seed)
@@ -55,17 +72,17 @@ def collect_beliefs(
         add(b.copy())
     stall = 0
     while len(out) < n_beliefs and stall < 20 * episode_length:
-        s = rng.choice(S, p=b0)
+        s = _draw(rng, b0)
         if rng.random() < 0.5:
-            o = rng.choice(Z0.shape[1], p=Z0[s])
+            o = _draw(rng, Z0[s])
             b = b0 * Z0[:, o]
             b /= b.sum()
         else:
             b = b0.copy()
         for _ in range(episode_length):
             a = int(rng.integers(A)) if rng.random() < explore else int(np.argmax(b @ Q))
-            s = rng.choice(S, p=P[a, s])
-            o = rng.choice(O.shape[2], p=O[a, s])
+            s = _draw(rng, P[a, s])
+            o = _draw(rng, O[a, s])
             b = (b @ P[a]) * O[a, :, o]
             b /= b.sum()
             before = len(out)

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from saem_repro.errors import ArgumentError, check_int, check_real
-from saem_repro.models.tabular import TabularModel
+from saem_repro.models.tabular import TabularModel, require_discounted
 from saem_repro.planners.perseus.backup import _backup_many, _perseus_stage, _values
 from saem_repro.planners.perseus.beliefs import collect_beliefs, start_beliefs
 from saem_repro.planners.perseus.bounds import (
@@ -27,6 +27,12 @@ from saem_repro.planners.perseus.sparse import (
     _graph_args,
     _kernel_args_no_ao,
     sparse_model,
+)
+
+#: How the gamma = 1 refusal names the solver and the file (``DiscountError`` appends
+#: "needs gamma < 1 ...; use the finite-horizon variant instead ...").
+SOLVER_NAME = (
+    "{name}: Perseus (an infinite-horizon point-based solver: values and bounds are sums of gamma^t)"
 )
 
 
@@ -109,6 +115,7 @@ def perseus(
     """
     if seconds is None and stages is None:
         raise ArgumentError("perseus: give seconds, stages or both")
+    require_discounted(model, SOLVER_NAME.format(name=model.name))
     if seconds is not None:
         seconds = check_real("seconds", seconds, low=0.0, low_open=True)
     if stages is not None:

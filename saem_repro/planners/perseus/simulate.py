@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit, prange
 
 from saem_repro.errors import ArgumentError, check_int
-from saem_repro.models.tabular import TabularModel
+from saem_repro.models.tabular import TabularModel, require_discounted
 from saem_repro.planners.perseus.backup import _argmax_dot, _clear, _propagate, _support
 from saem_repro.planners.perseus.sparse import CONVENTIONS, _check_alphas, _csr, sparse_model
 from saem_repro.sampling.rng import next_word, stream_state, to_unit
@@ -20,13 +20,21 @@ from saem_repro.sampling.rng import next_word, stream_state, to_unit
 
 @njit(cache=True)
 def _draw(ptr, idx, val, row, u):
-    """Inverse-CDF draw from CSR row ``row`` (rounding falls on the last positive entry)."""
+    """Inverse-CDF draw from CSR row ``row`` normalised by its own total (the rule of the
+    sampling kernels' alias tables, so rows that sum to 1 only within a file's printed
+    precision are drawn without bias): the first ``j`` with ``u * total < sum_{k<=j} val``;
+    rounding falls on the last entry. CSR rows hold positive entries only, so every
+    index drawn has positive mass."""
     lo = ptr[row]
     hi = ptr[row + 1]
+    total = 0.0
+    for j in range(lo, hi):
+        total += val[j]
+    x = u * total
     acc = 0.0
     for j in range(lo, hi - 1):
         acc += val[j]
-        if u < acc:
+        if x < acc:
             return idx[j]
     return idx[hi - 1]
 
@@ -183,6 +191,7 @@ def simulate_greedy(
     if convention not in CONVENTIONS:
         raise ArgumentError(f"convention: expected one of {CONVENTIONS}, got {convention!r}")
     n_episodes = check_int("n_episodes", n_episodes, low=2)
+    require_discounted(model, f"{model.name}: the greedy-policy simulation (its horizon is set by gamma < 1)")
     sm = sparse_model(model)
     al = _check_alphas(alphas, sm.S)
     acts = np.ascontiguousarray(actions, dtype=np.int64)
