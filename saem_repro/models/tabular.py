@@ -48,7 +48,7 @@ def require_discounted(model: TabularModel, method: str) -> None:
     """
     if model.discount >= 1.0:
         raise DiscountError(
-            f"discount {model.discount!r}: {method} needs gamma < 1 (the model is undiscounted); "
+            f"discount {model.discount!r}: {method} needs gamma < 1 (model {model.name!r} is undiscounted); "
             "use the finite-horizon variant instead (saem-repro run --variant finite --horizon H)"
         )
 

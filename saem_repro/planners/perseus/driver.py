@@ -29,11 +29,9 @@ from saem_repro.planners.perseus.sparse import (
     sparse_model,
 )
 
-#: How the gamma = 1 refusal names the solver and the file (``DiscountError`` appends
-#: "needs gamma < 1 ...; use the finite-horizon variant instead ...").
-SOLVER_NAME = (
-    "{name}: Perseus (an infinite-horizon point-based solver: values and bounds are sums of gamma^t)"
-)
+#: How the gamma = 1 refusal names the solver (``require_discounted`` adds "needs gamma < 1",
+#: the model's name and the finite-horizon alternative).
+SOLVER_NAME = "Perseus (an infinite-horizon point-based solver: its values and bounds are sums of gamma^t)"
 
 
 @dataclass
@@ -115,7 +113,7 @@ def perseus(
     """
     if seconds is None and stages is None:
         raise ArgumentError("perseus: give seconds, stages or both")
-    require_discounted(model, SOLVER_NAME.format(name=model.name))
+    require_discounted(model, SOLVER_NAME)
     if seconds is not None:
         seconds = check_real("seconds", seconds, low=0.0, low_open=True)
     if stages is not None:

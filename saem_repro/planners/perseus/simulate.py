@@ -191,7 +191,7 @@ def simulate_greedy(
     if convention not in CONVENTIONS:
         raise ArgumentError(f"convention: expected one of {CONVENTIONS}, got {convention!r}")
     n_episodes = check_int("n_episodes", n_episodes, low=2)
-    require_discounted(model, f"{model.name}: the greedy-policy simulation (its horizon is set by gamma < 1)")
+    require_discounted(model, "the greedy-policy simulation (its horizon is set by gamma)")
     sm = sparse_model(model)
     al = _check_alphas(alphas, sm.S)
     acts = np.ascontiguousarray(actions, dtype=np.int64)
