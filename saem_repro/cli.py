@@ -323,14 +323,15 @@ def _load(env: str):
 
 
 def _resolve_delta(env: str, model, delta: float | None) -> float:
-    """The ``delta`` of the run: ``--delta``, else the registry's, else :func:`default_delta`."""
-    from saem_repro.models.registry import EXPERIMENTS, default_delta
+    """The ``delta`` of the run: ``--delta``, else the registry's default
+    (:func:`saem_repro.models.registry.resolve_delta`), checked against the discount."""
+    from saem_repro.models.registry import EXPERIMENTS, resolve_delta
 
     gamma = model.discount
     if delta is None:
         if gamma >= 1.0:
             return gamma  # undiscounted: only --variant finite applies (checked by the caller)
-        delta = EXPERIMENTS[env].resolved_delta() if env in EXPERIMENTS else default_delta(gamma)
+        delta = resolve_delta(env if env in EXPERIMENTS else None, gamma=gamma)
     if not (gamma < delta < 1.0 or math.isclose(delta, gamma, rel_tol=0.0, abs_tol=1e-12)):
         raise ArgumentError(
             f"--delta {delta!r}: must satisfy gamma < delta < 1 (gamma = {gamma}), "

@@ -11,7 +11,8 @@ import math
 from typing import Any
 
 from saem_repro.errors import ConfigError
-from saem_repro.models.registry import ENV_NAMES, EXPERIMENTS, default_delta, discount
+from saem_repro.models.registry import ENV_NAMES, discount
+from saem_repro.models.registry import resolve_delta as registry_resolve_delta
 
 __all__ = [
     "ConfigError",
@@ -176,16 +177,14 @@ def env_discount(env: str, spec: dict) -> float:
 
 
 def resolve_delta(env: str, delta: Any, spec: dict | None = None) -> float:
-    """``delta`` as a number: ``'gamma'`` is the ``delta = gamma`` limit; None (not set)
-    is the registry's default, as on the command line: the experiment's own ``delta`` for
-    a built-in read by name, :func:`saem_repro.models.registry.default_delta` otherwise."""
+    """``delta`` of the runs of ``envs.<env>`` as a number, by the registry's one rule
+    (:func:`saem_repro.models.registry.resolve_delta`, as on the command line): ``'gamma'``
+    is the ``delta = gamma`` limit; None (not set) is the experiment's own ``delta`` for a
+    built-in read by name, :func:`~saem_repro.models.registry.default_delta` of the
+    discount for an env with a ``file`` entry."""
     spec = spec or {}
-    gamma = env_discount(env, spec)
-    if delta is None:
-        if env in EXPERIMENTS and "file" not in spec:
-            return EXPERIMENTS[env].resolved_delta()
-        return default_delta(gamma)
-    return gamma if delta == "gamma" else float(delta)
+    by_name = env if "file" not in spec else None
+    return registry_resolve_delta(by_name, delta, gamma=env_discount(env, spec))
 
 
 def check_config(config: dict) -> None:

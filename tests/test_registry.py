@@ -8,7 +8,7 @@ from saem_repro.errors import ArgumentError
 from saem_repro.learners.base import TABLE_COLUMNS, available_learners, get_learner
 from saem_repro.learners.saem import run_saem
 from saem_repro.models import chain, hallway, load_env, tiger
-from saem_repro.models.registry import EXPERIMENTS, default_delta, discount, experiment
+from saem_repro.models.registry import EXPERIMENTS, default_delta, discount, experiment, resolve_delta
 
 
 @pytest.mark.parametrize("name, build", [("chain", chain), ("hallway", hallway), ("tiger", tiger)])
@@ -31,6 +31,20 @@ def test_default_delta_is_valid_for_every_discount_below_one(gamma):
     assert gamma <= delta < 1.0 and (gamma < delta or gamma == 0.99)
     if gamma <= 0.99:
         assert delta == 0.99  # the paper's setting, unchanged wherever it is valid
+
+
+def test_resolve_delta_is_the_one_rule_for_the_default():
+    """A number stays; 'gamma' is the discount; None is the experiment's own delta for a
+    built-in name and default_delta of the discount otherwise (a file, a model given directly)."""
+    assert resolve_delta("hallway", 0.995) == 0.995 and resolve_delta(None, 0.9, gamma=0.5) == 0.9
+    assert resolve_delta("chain", "gamma") == discount("chain") == resolve_delta("chain")
+    assert resolve_delta(None, "gamma", gamma=0.7) == 0.7
+    for name, e in EXPERIMENTS.items():
+        assert resolve_delta(name) == e.resolved_delta() == resolve_delta(name, e.delta)
+    assert resolve_delta(None, gamma=0.999) == default_delta(0.999) == pytest.approx(0.9995)
+    assert resolve_delta("g.pomdp", gamma=0.5) == 0.99  # a file name is not a built-in
+    with pytest.raises(ArgumentError, match="unknown env"):
+        resolve_delta(None)  # no discount to default from
 
 
 def test_unknown_env_names_the_known_ones():

@@ -33,7 +33,7 @@ from saem_repro.errors import ArgumentError, check_int, check_real
 from saem_repro.evaluation.exact import FiniteHorizonEvaluator, make_value_function
 from saem_repro.learners.base import FunctionLearner, LearningResult
 from saem_repro.learners.saem_kernels import saem_iterations
-from saem_repro.models.registry import default_delta
+from saem_repro.models.registry import resolve_delta
 from saem_repro.models.tabular import TabularModel
 from saem_repro.sampling.sampler import SaemSampler, iteration_key
 
@@ -249,9 +249,9 @@ def run_saem(
     """Run SAEM (Section 5.2) from the uniform policy for ``iterations`` iterations.
 
     ``q0`` is the constant initial table ``Q_0``; with ``alpha_1 = 1`` it has no effect.
-    ``delta`` None means :func:`saem_repro.models.registry.default_delta` of the discount
-    (0.99 for ``gamma <= 0.99``, as the CLI and the workflow) for the ``"infinite"``
-    variant; the other variants ignore it.
+    ``delta`` None means the registry's default for a model given directly,
+    :func:`saem_repro.models.registry.resolve_delta` (0.99 for ``gamma <= 0.99``, as the
+    CLI and the workflow) for the ``"infinite"`` variant; the other variants ignore it.
     The run is a pure function of its arguments: iteration ``k`` draws its trajectories
     from the stream ``iteration_key(seed, k)``. ``eval_every = K`` evaluates (and gives a
     row of ``table`` to) only the iterates ``k`` with ``k % K == 0`` and the last one; the
@@ -271,7 +271,7 @@ def run_saem(
         Step sizes ``alpha_k`` (:class:`StepSizes`).
     delta : float, optional
         Length-prior parameter of ``variant="infinite"``, ``gamma <= delta < 1``
-        (default ``gamma``: the ``b(t) == 1`` limit).
+        (default: :func:`saem_repro.models.registry.resolve_delta`).
     variant : {"infinite", "finite", "terminal"}
         The mixture model (:class:`~saem_repro.sampling.sampler.SaemSampler`).
     horizon : int, optional
@@ -297,7 +297,7 @@ def run_saem(
     """
     iterations, eval_every, q0, steps = check_run_options(iterations, eval_every, q0, schedule)
     if delta is None and variant == "infinite" and model.discount < 1.0:
-        delta = default_delta(model.discount)
+        delta = resolve_delta(None, gamma=model.discount)
     sampler = SaemSampler(model, variant=variant, delta=delta, horizon=horizon)
     if sampler.variant == "finite":  # the variant's own objective, eq. 32 (any gamma in [0, 1])
         value_of = FiniteHorizonEvaluator(model, sampler.horizon).value

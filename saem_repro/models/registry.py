@@ -8,7 +8,8 @@ benchmark suite, ``warm_jit``, the workflow's configuration check and the schedu
 all read these values from here.
 
 A model read from a ``.pomdp`` file has no entry; it gets :data:`FILE_ITERATIONS`
-iterations and :func:`default_delta` of its discount.
+iterations and :func:`default_delta` of its discount. :func:`resolve_delta` is the one
+place the ``delta`` of a run is resolved (command line, workflow, ``run_saem``).
 """
 
 from __future__ import annotations
@@ -89,7 +90,7 @@ class Experiment:
         return discount(self.name)
 
     def resolved_delta(self) -> float:
-        """:attr:`delta` as a number (``"gamma"`` becomes the discount)."""
+        """:attr:`delta` as a number (``"gamma"`` becomes the discount; :func:`resolve_delta`)."""
         return resolve_delta(self.name, self.delta)
 
 
@@ -143,9 +144,45 @@ def discount(name: str) -> float:
     return float(experiment(name).build().discount)
 
 
-def resolve_delta(name: str, delta: float | str) -> float:
-    """``delta`` as a number for env ``name``: the string ``"gamma"`` means its discount."""
-    return discount(name) if delta == "gamma" else float(delta)
+def resolve_delta(env: str | None, delta: float | str | None = None, *, gamma: float | None = None) -> float:
+    """The length-prior parameter ``delta`` of a run (eqs. 30-31): the one rule for its default.
+
+    Infinite-horizon SAEM draws trajectory lengths ``T ~ (1 - delta) delta^T`` and weighs
+    rewards by ``(gamma / delta)^t`` (eqs. 30-31), which needs ``gamma <= delta < 1``.
+    The command line, the workflow's configuration, the registry and
+    :func:`saem_repro.learners.saem.run_saem` all resolve ``delta`` here:
+
+    * a number is returned as a float;
+    * ``"gamma"`` is the ``delta = gamma`` limit (constant ``b(t)``) and returns ``gamma``;
+    * ``None`` (not set) is the experiment's own :attr:`Experiment.delta` when ``env`` names
+      a built-in experiment, else :func:`default_delta` of ``gamma`` (a model read from a
+      file, or a model given directly).
+
+    The range is the caller's to check: its message names the option (``--delta``) or
+    the configuration key.
+
+    Parameters
+    ----------
+    env : str or None
+        A built-in name in :data:`ENV_NAMES` whose experiment supplies the default, or
+        None (or any other string, e.g. a file name) for :func:`default_delta`.
+    delta : float, "gamma" or None
+        The value set by the user, if any.
+    gamma : float, optional
+        The model's discount; default the built-in's :func:`discount` (then ``env`` must
+        be a built-in name).
+
+    Returns
+    -------
+    float
+    """
+    if delta is None and env in EXPERIMENTS:
+        delta = EXPERIMENTS[env].delta
+    if delta is not None and delta != "gamma":
+        return float(delta)
+    if gamma is None:  # only now: a number needs no model
+        gamma = discount(env)
+    return float(gamma) if delta == "gamma" else default_delta(gamma)
 
 
 def load_env(env: str | Path) -> TabularModel:
