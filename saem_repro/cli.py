@@ -21,7 +21,7 @@ import tempfile
 from pathlib import Path
 
 from saem_repro import __version__
-from saem_repro.errors import ArgumentError, SaemReproError, _short, check_int, check_real
+from saem_repro.errors import ArgumentError, SaemReproError, abbreviate_int, check_int, check_real
 from saem_repro.io import atomic_path, provenance, write_csv, write_policy_csv
 
 DESCRIPTION = """\
@@ -375,7 +375,7 @@ def _check_run_size(args, model, iterations: int, delta: float) -> float:
     steps, memory = run_size(model, args.m, iterations, mean_length, max_length)
     if args.m > MAX_M or steps > args.max_steps:
         raise ArgumentError(
-            f"--m {_short(args.m)} --iterations {iterations}: about {steps:.3g} environment steps "
+            f"--m {abbreviate_int(args.m)} --iterations {iterations}: about {steps:.3g} environment steps "
             f"(m x iterations x mean length {mean_length:.4g}), ~{steps / NOMINAL_STEPS_PER_S:.3g} s at "
             f"{NOMINAL_STEPS_PER_S:.0e} steps/s, memory ~{_human_bytes(memory)}; the limit is "
             f"{args.max_steps:.3g} steps (--max-steps) and m <= {MAX_M:.0e}"

@@ -19,7 +19,8 @@ class                    raised for
 =======================  ===================================================
 
 :func:`check_int` and :func:`check_real` are the one integer/real argument check used by
-the Python API and by the command line.
+the Python API and by the command line; :func:`abbreviate_int` writes an integer into a
+message.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ __all__ = [
     "ArgumentError",
     "check_int",
     "check_real",
+    "abbreviate_int",
 ]
 
 
@@ -125,7 +127,7 @@ def check_int(name: str, value, *, low: int | None = None, high: int | None = No
         raise ArgumentError(f"{name}: expected {want}, got {value!r}")
     value = int(value)
     if (low is not None and value < low) or (high is not None and value > high):
-        raise ArgumentError(f"{name}: expected {want}, got {_short(value)}")
+        raise ArgumentError(f"{name}: expected {want}, got {abbreviate_int(value)}")
     return value
 
 
@@ -177,7 +179,9 @@ def check_real(
     return value
 
 
-def _short(value: int) -> str:  # also used by the CLI
-    """An integer for a message: digits, or its order of magnitude when very long."""
+def abbreviate_int(value: int) -> str:
+    """An integer for a one-line message: its digits, or for more than 20 digits the first
+    three and the digit count (``"123... (400 digits)"``), so a huge argument cannot flood
+    the message."""
     text = str(value)
     return text if len(text) <= 20 else f"{text[:3]}... ({len(text)} digits)"

@@ -87,3 +87,9 @@ def test_absurd_rewards_are_refused_at_construction():
         TabularModel(P=model.P, R=R, start=model.start, discount=model.discount)
     R[0, 0, 1] = -MAX_ABS_REWARD  # the bound itself is accepted
     TabularModel(P=model.P, R=R, start=model.start, discount=model.discount)
+
+
+def test_abbreviate_int_keeps_short_integers_and_shortens_long_ones():
+    assert errors.abbreviate_int(12345) == "12345"
+    assert errors.abbreviate_int(10**19) == str(10**19)  # 20 digits: written out
+    assert errors.abbreviate_int(10**30) == "100... (31 digits)"
