@@ -22,7 +22,7 @@ from pathlib import Path
 
 from saem_repro import __version__
 from saem_repro.errors import ArgumentError, SaemReproError, abbreviate_int, check_int, check_real
-from saem_repro.io import atomic_path, provenance, write_csv, write_policy_csv
+from saem_repro.io import atomic_path, provenance, write_csv, write_policy_csv, write_table
 
 DESCRIPTION = """\
 Policy search as mixture learning (Vlassis & Toussaint, ICML 2009): SAEM and other
@@ -527,11 +527,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
     }
     rec = provenance_record(parameters, seed=args.seed, models={model.name: model}, parameters=parameters)
     with provenance(rec):  # <file>.provenance.json next to each output
-        with atomic_path(out) as tmp:
-            if out.suffix == ".parquet":
-                result.table.to_parquet(tmp, index=False)
-            else:
-                result.table.to_csv(tmp, index=False)
+        write_table(result.table, out)
         if args.policy_out is not None:
             if isinstance(result.policy, np.ndarray):
                 write_policy_csv(model, result.policy, args.policy_out)

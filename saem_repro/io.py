@@ -129,15 +129,32 @@ def write_csv(frame, path: str | os.PathLike) -> None:
 
 
 def write_table(frame, path: str | os.PathLike) -> None:
-    """Write a DataFrame atomically as parquet or csv, chosen by the suffix of ``path``."""
+    """Write a result table atomically as parquet or csv, chosen by the suffix of ``path``.
+
+    The one writer of learning-curve tables (``saem-repro run --out``, the workflow's
+    ``run_seeds.py``). A ``.csv`` gets pandas' own float format, the shortest text that
+    reads back to the same double (:func:`write_csv` instead writes 17 significant digits).
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        Written without its index.
+    path : path-like
+        Ending in ``.parquet`` or ``.csv``.
+
+    Raises
+    ------
+    ValueError
+        For any other suffix (nothing is written).
+    """
     suffix = Path(path).suffix
-    if suffix == ".parquet":
-        with atomic_path(path) as tmp:
-            frame.to_parquet(tmp, index=False)
-    elif suffix == ".csv":
-        write_csv(frame, path)
-    else:
+    if suffix not in (".parquet", ".csv"):
         raise ValueError(f"{path}: expected a .parquet or .csv file")
+    with atomic_path(path) as tmp:
+        if suffix == ".parquet":
+            frame.to_parquet(tmp, index=False)
+        else:
+            frame.to_csv(tmp, index=False)
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> None:

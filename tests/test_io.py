@@ -9,8 +9,9 @@ import subprocess
 import sys
 
 import pandas as pd
+import pytest
 
-from saem_repro.io import _HOST, write_csv
+from saem_repro.io import _HOST, provenance, write_csv, write_table
 
 
 def _dead_pid() -> int:
@@ -52,3 +53,21 @@ def test_a_sigkilled_writer_leaves_only_its_temporary_behind(tmp_path):
     assert not dest.exists() and len(left) == 1 and left[0].startswith(f".big.csv.{_HOST}.{proc.pid}.")
     write_csv(pd.DataFrame({"x": [2]}), dest)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["big.csv"]
+
+
+def test_write_table_writes_what_pandas_writes_by_suffix(tmp_path):
+    """The one table writer (CLI ``run --out``, the workflow's run_seeds.py): the bytes of
+    pandas' own ``to_parquet`` / ``to_csv`` without index, moved into place atomically."""
+    frame = pd.DataFrame({"iteration": [0, 1], "value": [0.1 + 0.2, 1 / 3], "env": ["chain", "chain"]})
+    for suffix, write in ((".parquet", frame.to_parquet), (".csv", frame.to_csv)):
+        write(tmp_path / f"direct{suffix}", index=False)
+        with provenance({"who": "test"}):
+            write_table(frame, tmp_path / "sub" / f"table{suffix}")
+        assert (tmp_path / "sub" / f"table{suffix}").read_bytes() == (
+            tmp_path / f"direct{suffix}"
+        ).read_bytes()
+        assert (tmp_path / "sub" / f"table{suffix}.provenance.json").is_file()
+    assert pd.read_csv(tmp_path / "sub" / "table.csv")["value"].tolist() == frame["value"].tolist()
+    with pytest.raises(ValueError, match=r"expected a \.parquet or \.csv file"):
+        write_table(frame, tmp_path / "table.tsv")
+    assert not (tmp_path / "table.tsv").exists()

@@ -4,7 +4,8 @@ The workflow's ``run`` rule calls this instead of one ``saem-repro run`` per see
 runs themselves take well under a second, so a process per run would spend most of the
 workflow's time importing and loading the JIT cache. Each seed's outputs are exactly
 what ``saem-repro run --seed S --out ... --policy-out ...`` writes (the same
-:func:`saem_repro.learners.saem.run_saem` call), each written atomically::
+:func:`saem_repro.learners.saem.run_saem` call, the same :func:`saem_repro.io.write_table`),
+each written atomically::
 
     python workflow/scripts/run_seeds.py --env chain --label chain --m 50 --seeds 0 1 2 \\
         --iterations 1000 --schedule constant:0.7 --out-dir results/runs/chain/m50
@@ -16,7 +17,7 @@ import argparse
 import time
 from pathlib import Path
 
-from saem_repro.io import atomic_path, provenance, write_policy_csv
+from saem_repro.io import provenance, write_policy_csv, write_table
 from saem_repro.learners.saem import run_saem
 from saem_repro.models import load_env
 from saem_repro.provenance import record
@@ -56,8 +57,7 @@ def main(argv=None) -> None:
         parameters = {**vars(args), "seeds": None, "seed": seed, "out_dir": None}
         rec = record(parameters, seed=seed, models={args.label: model}, parameters=parameters)
         with provenance(rec):  # <file>.provenance.json next to each output
-            with atomic_path(out / f"seed{seed}.parquet") as tmp:
-                result.table.to_parquet(tmp, index=False)
+            write_table(result.table, out / f"seed{seed}.parquet")
             write_policy_csv(model, result.policy, out / f"seed{seed}.policy.csv")
         print(
             f"{args.label} m={args.m} seed={seed}: final value {result.table['value'].iloc[-1]:.6g} "
