@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from saem_repro.cli import _build_parser, main
+from saem_repro.cli import build_parser, main
 from saem_repro.io import read_policy_csv
 from saem_repro.models import chain
 
@@ -198,7 +198,7 @@ def test_help_and_version(capsys):
     assert main(["run", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
     # Every option of every sub-command has help text that states its default.
-    parser = _build_parser()
+    parser = build_parser()
     subparsers = next(a for a in parser._actions if a.dest == "command").choices
     for name, sub in subparsers.items():
         formatter = sub._get_formatter()
