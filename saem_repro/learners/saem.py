@@ -299,13 +299,74 @@ def run_saem(
     if delta is None and variant == "infinite" and model.discount < 1.0:
         delta = resolve_delta(None, gamma=model.discount)
     sampler = SaemSampler(model, variant=variant, delta=delta, horizon=horizon)
-    if sampler.variant == "finite":  # the variant's own objective, eq. 32 (any gamma in [0, 1])
-        value_of = FiniteHorizonEvaluator(model, sampler.horizon).value
-    else:
-        value_of = make_value_function(model)
-
     policy = np.ascontiguousarray(model.uniform_policy(), dtype=np.float64)
     q = np.full_like(policy, q0)
+    run = (m, seed, iterations, eval_every, steps)
+    rows, history = _iterate(sampler, value_function(model, sampler), run, q, policy, keep_policies, progress)
+    params = run_parameters(model, sampler, env_name, m, seed, steps.spec, q0, iterations)
+    return SaemResult(
+        table=learning_table(rows, params),
+        policy=policy,
+        q=q,
+        policies=np.stack(history) if history is not None else None,
+    )
+
+
+def value_function(model: TabularModel, sampler) -> Callable[[np.ndarray], float]:
+    """The exact value of a policy under the objective of ``sampler``'s variant: the H-step
+    sum of eq. 32 for ``"finite"`` (any ``gamma`` in [0, 1]), else the discounted value (eq. 1)."""
+    if sampler.variant == "finite":
+        return FiniteHorizonEvaluator(model, sampler.horizon).value
+    return make_value_function(model)
+
+
+def learning_table(rows: list[tuple], params: dict, columns: tuple[str, ...] = ()) -> pd.DataFrame:
+    """The result table of a SAEM run: one row per evaluated iterate.
+
+    Parameters
+    ----------
+    rows : list of tuple
+        ``(iteration, value, env_steps, wall_time_s, alpha, *columns)`` per evaluated iterate.
+    params : dict
+        The run-parameter columns (:func:`run_parameters` and any extra), put first.
+    columns : tuple of str
+        Names of further integer columns after ``alpha`` (e.g. the FSC's ``active_nodes``).
+
+    Returns
+    -------
+    pandas.DataFrame
+        The ``params`` columns, then ``iteration``, ``value``, ``env_steps``,
+        ``wall_time_s``, ``alpha`` and ``columns``.
+    """
+    table = pd.DataFrame(rows, columns=["iteration", "value", "env_steps", "wall_time_s", "alpha", *columns])
+    table = table.astype({"iteration": "int64", "env_steps": "int64", **{c: "int64" for c in columns}})
+    prepend_columns(table, params)
+    return table
+
+
+def _threaded_iterations(sampler, m, seed, k, alphas, q, policy, kept, step_counts) -> None:
+    """Iterations ``k .. k + len(alphas) - 1`` as Python steps around the threaded driver:
+    the statistic (eq. 38's last term), eq. 38 and eq. 40, updating ``q`` and ``policy``
+    in place, each iteration's sampled steps into ``step_counts`` and (if ``kept`` has
+    rows) each iterate into ``kept`` -- bit for bit what ``saem_iterations`` computes."""
+    for j, alpha in enumerate(alphas):
+        res = sampler.statistic(policy, m, iteration_key(seed, k + j), parallel=True)
+        q[:] = saem_update_q(q, res.S, alpha)
+        policy[:] = policy_from_q(q, policy, res.S)
+        step_counts[j] = res.env_steps
+        if kept.shape[0]:
+            kept[j] = policy
+
+
+def _iterate(sampler, value_of, run, q, policy, keep_policies, progress):
+    """Iterations ``1 .. K`` of :func:`run_saem`, updating ``q`` and ``policy`` in place.
+
+    ``run`` is ``(m, seed, iterations, eval_every, steps)``; ``value_of`` evaluates an
+    iterate exactly (outside the timed learning). Returns ``(rows, history)``: one
+    ``(iteration, value, env_steps, wall_time_s, alpha)`` row per evaluated iterate and,
+    with ``keep_policies``, the list ``pi_0 .. pi_K`` (else None).
+    """
+    m, seed, iterations, eval_every, steps = run
     rows = []
     env_steps = 0
     learn_time = 0.0
@@ -332,13 +393,7 @@ def run_saem(
         kept = np.empty((alphas.size if history is not None else 0, *policy.shape))
         t0 = time.perf_counter()
         if threaded:
-            for j, alpha in enumerate(alphas):
-                res = sampler.statistic(policy, m, iteration_key(seed, k + j), parallel=True)
-                q[:] = saem_update_q(q, res.S, alpha)
-                policy[:] = policy_from_q(q, policy, res.S)
-                step_counts[k - 1 + j] = res.env_steps
-                if kept.shape[0]:
-                    kept[j] = policy
+            _threaded_iterations(sampler, m, seed, k, alphas, q, policy, kept, step_counts[k - 1 : last])
         else:
             saem_iterations(
                 sampler.model_tables,
@@ -364,16 +419,7 @@ def run_saem(
             for j in range(k, last + 1):
                 progress(j)
         k = last + 1
-
-    table = pd.DataFrame(rows, columns=["iteration", "value", "env_steps", "wall_time_s", "alpha"])
-    table = table.astype({"iteration": "int64", "env_steps": "int64"})
-    prepend_columns(table, run_parameters(model, sampler, env_name, m, seed, steps.spec, q0, iterations))
-    return SaemResult(
-        table=table,
-        policy=policy,
-        q=q,
-        policies=np.stack(history) if history is not None else None,
-    )
+    return rows, history
 
 
 def _run(model: TabularModel, *, m: int, iterations: int, seed: int, progress=None, **options) -> SaemResult:

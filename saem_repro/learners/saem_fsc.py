@@ -71,8 +71,8 @@ from saem_repro.learners.base import FunctionLearner, LearningResult
 from saem_repro.learners.saem import (
     DEFAULT_SCHEDULE,
     check_run_options,
+    learning_table,
     policy_from_q,
-    prepend_columns,
     run_parameters,
     saem_update_q,
 )
@@ -305,6 +305,38 @@ def run_saem_fsc(
     sampled rewards only -- and only the best-scoring one continues. The table follows the
     kept run; its ``env_steps`` count every restart's samples and the scoring trajectories.
     """
+    options = _check_options(
+        n_nodes, m, iterations, eval_every, q0, schedule, prior, restarts, select_at, select_m
+    )
+    iterations, eval_every, q0, steps, prior, restarts, select_at, select_m = options
+    n_nodes = int(n_nodes)
+    sampler = FscSampler(model, variant=variant, delta=delta, horizon=horizon)
+    if sampler.variant == "finite" and (n_nodes > 1 or parse_init(init)[0] == "split"):
+        raise ValueError("variant 'finite': the FSC evaluator computes discounted values; use N = 1")
+    if restarts > 1 and sampler.variant != "infinite":
+        raise ValueError("restarts: the sampled score needs the infinite variant")
+    current_value = _Values(model, sampler, n_nodes)
+
+    kind, conc = parse_init(init)
+    splits = split_schedule(n_nodes, iterations) if kind == "split" else {}
+    paths = [
+        _Path(initial_controller(model, n_nodes, init, seed, restart=j), q0, n_nodes, seed, j, splits, conc)
+        for j in range(restarts)
+    ]
+    run = (m, seed, iterations, eval_every, steps)
+    kept = _iterate(sampler, paths, run, prior, prior_until, select_at, select_m, progress)
+    rows = [(k, current_value(f), e, t, a, nn) for k, f, e, t, a, nn in kept.checkpoints]
+    params = run_parameters(model, sampler, env_name, m, seed, steps.spec, q0, iterations)
+    extra = {"n_nodes": n_nodes, "init": str(init)}
+    if prior > 0 or restarts > 1:
+        extra.update(prior=float(prior), restarts=restarts, restart_kept=kept.restart)
+    table = learning_table(rows, {**params, **extra}, ("active_nodes",))
+    return SaemFscResult(table=table, controller=kept.fsc, q=kept.q)
+
+
+def _check_options(n_nodes, m, iterations, eval_every, q0, schedule, prior, restarts, select_at, select_m):
+    """The checked options of :func:`run_saem_fsc`, in the order they are checked:
+    ``(iterations, eval_every, q0, steps, prior, restarts, select_at, select_m)``."""
     if isinstance(n_nodes, bool) or not isinstance(n_nodes, (int, np.integer)) or n_nodes <= 0:
         raise ControllerError(f"n_nodes: expected a positive integer, got {n_nodes!r}")
     iterations, eval_every, q0, steps = check_run_options(iterations, eval_every, q0, schedule)
@@ -314,42 +346,48 @@ def run_saem_fsc(
         select_at = max(1, iterations // 4)
     select_at = check_int("select_at", select_at, low=1)
     select_m = check_int("select_m", m if select_m is None else select_m, low=2)
-    n_nodes = int(n_nodes)
-    sampler = FscSampler(model, variant=variant, delta=delta, horizon=horizon)
-    if sampler.variant == "finite" and (n_nodes > 1 or parse_init(init)[0] == "split"):
-        raise ValueError("variant 'finite': the FSC evaluator computes discounted values; use N = 1")
-    if restarts > 1 and sampler.variant != "infinite":
-        raise ValueError("restarts: the sampled score needs the infinite variant")
-    if sampler.variant == "finite":
-        memoryless = FiniteHorizonEvaluator(model, sampler.horizon).value
+    return iterations, eval_every, q0, steps, prior, restarts, select_at, select_m
 
-        def value_of(f):
-            return memoryless(f.action[0])
-    elif n_nodes == 1:
-        memoryless = make_value_function(model)
 
-        def value_of(f):
-            return memoryless(f.action[0])
-    else:
-        value_of = FscEvaluator(model, n_nodes).value
+class _Values:
+    """The exact value of a controller of any node count (splitting changes it during a
+    run): the memoryless evaluator for one node (the finite variant's eq. 32 when the run
+    samples it, else eq. 1), :class:`~saem_repro.evaluation.fsc.FscEvaluator` otherwise,
+    each built once."""
 
-    kind, conc = parse_init(init)
-    splits = split_schedule(n_nodes, iterations) if kind == "split" else {}
-    paths = [
-        _Path(initial_controller(model, n_nodes, init, seed, restart=j), q0, n_nodes, seed, j, splits, conc)
-        for j in range(restarts)
-    ]
-    evaluators = {n_nodes: value_of}
+    def __init__(self, model: TabularModel, sampler, n_nodes: int):
+        self.model = model
+        if sampler.variant == "finite":
+            memoryless = FiniteHorizonEvaluator(model, sampler.horizon).value
 
-    def current_value(f):
-        if f.n_nodes not in evaluators:
+            def value_of(f):
+                return memoryless(f.action[0])
+        elif n_nodes == 1:
+            memoryless = make_value_function(model)
+
+            def value_of(f):
+                return memoryless(f.action[0])
+        else:
+            value_of = FscEvaluator(model, n_nodes).value
+        self.evaluators = {n_nodes: value_of}
+
+    def __call__(self, f: FiniteStateController) -> float:
+        if f.n_nodes not in self.evaluators:
             if f.n_nodes == 1:
-                one = make_value_function(model)
-                evaluators[1] = lambda g: one(g.action[0])
+                one = make_value_function(self.model)
+                self.evaluators[1] = lambda g: one(g.action[0])
             else:
-                evaluators[f.n_nodes] = FscEvaluator(model, f.n_nodes).value
-        return evaluators[f.n_nodes](f)
+                self.evaluators[f.n_nodes] = FscEvaluator(self.model, f.n_nodes).value
+        return self.evaluators[f.n_nodes](f)
 
+
+def _iterate(sampler, paths, run, prior, prior_until, select_at, select_m, progress) -> _Path:
+    """Iterations ``1 .. K`` of :func:`run_saem_fsc` on every restart's path; at
+    ``select_at`` only the best-scoring path continues (module docstring). ``run`` is
+    ``(m, seed, iterations, eval_every, steps)``. Returns the kept path, whose checkpoints
+    hold ``(iteration, controller, env_steps, wall_time_s, alpha, active_nodes)`` per
+    evaluated iterate (``env_steps`` counting every restart and the scoring trajectories)."""
+    m, seed, iterations, eval_every, steps = run
     spent = 0  # env steps of dropped restarts and of the scoring trajectories
     learn_time = 0.0
 
@@ -377,18 +415,7 @@ def run_saem_fsc(
         record(k, alpha)
         if progress is not None:
             progress(k)
-
-    kept = paths[0]
-    rows = [(k, current_value(f), e, t, a, nn) for k, f, e, t, a, nn in kept.checkpoints]
-    cols = ["iteration", "value", "env_steps", "wall_time_s", "alpha", "active_nodes"]
-    table = pd.DataFrame(rows, columns=cols)
-    table = table.astype({"iteration": "int64", "env_steps": "int64", "active_nodes": "int64"})
-    params = run_parameters(model, sampler, env_name, m, seed, steps.spec, q0, iterations)
-    extra = {"n_nodes": n_nodes, "init": str(init)}
-    if prior > 0 or restarts > 1:
-        extra.update(prior=float(prior), restarts=restarts, restart_kept=kept.restart)
-    prepend_columns(table, {**params, **extra})
-    return SaemFscResult(table=table, controller=kept.fsc, q=kept.q)
+    return paths[0]
 
 
 def _run(
