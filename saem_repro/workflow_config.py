@@ -188,33 +188,45 @@ def resolve_delta(env: str, delta: Any, spec: dict | None = None) -> float:
 
 
 def check_config(config: dict) -> None:
-    """Raise :class:`ConfigError` for the first inconsistency that the schema cannot see."""
+    """Raise :class:`ConfigError` for the first inconsistency that the schema cannot see
+    (checked in this order: seeds, envs, figures, theorem1, saem)."""
     if not config.get("seeds"):
         raise ConfigError("config key 'seeds': the seed list is empty")
     envs = config.get("envs") or {}
     if not envs:
         raise ConfigError("config key 'envs': no experiment configured")
     for env, spec in envs.items():
-        gamma = env_discount(env, spec)
-        delta = spec.get("delta")
-        if delta is None:
-            pass  # default_delta: valid for every gamma < 1
-        elif delta == "gamma":
-            if env != "chain":
-                raise ConfigError(
-                    f"config key 'envs.{env}.delta': 'gamma' (the constant-b limit) is documented for the chain "
-                    f"only; use a number in ({gamma}, 1)"
-                )
-        elif not gamma < float(delta) < 1.0:
+        _check_env(env, spec)
+    _check_figures(config["figures"], config["seeds"], envs)
+    _check_theorem1(config["theorem1"], envs)
+    if config.get("saem", {}).get("variant") == "finite" and "horizon" not in config["saem"]:
+        raise ConfigError("config key 'saem.horizon': required when saem.variant is 'finite'")
+
+
+def _check_env(env: str, spec: dict) -> None:
+    """``envs.<env>``: a known env or file, ``delta`` in ``(gamma, 1)`` (``'gamma'`` for the
+    chain only), every ``m > 0``."""
+    gamma = env_discount(env, spec)
+    delta = spec.get("delta")
+    if delta is None:
+        pass  # default_delta: valid for every gamma < 1
+    elif delta == "gamma":
+        if env != "chain":
             raise ConfigError(
-                f"config key 'envs.{env}.delta': {delta} must satisfy gamma = {gamma} < delta < 1"
+                f"config key 'envs.{env}.delta': 'gamma' (the constant-b limit) is documented for the chain "
+                f"only; use a number in ({gamma}, 1)"
             )
-        for m in spec["ms"]:
-            if int(m) <= 0:
-                raise ConfigError(f"config key 'envs.{env}.ms': m = {m} must be > 0")
-    figs = config["figures"]
+    elif not gamma < float(delta) < 1.0:
+        raise ConfigError(f"config key 'envs.{env}.delta': {delta} must satisfy gamma = {gamma} < delta < 1")
+    for m in spec["ms"]:
+        if int(m) <= 0:
+            raise ConfigError(f"config key 'envs.{env}.ms': m = {m} must be > 0")
+
+
+def _check_figures(figs: dict, seeds: list, envs: dict) -> None:
+    """``figures``: the curve seeds are run, Fig. 1's and Fig. 2's ``m`` are configured."""
     curve_seeds = figs.get("curve_seeds", [])
-    if curve_seeds and not any(s in config["seeds"] for s in curve_seeds):
+    if curve_seeds and not any(s in seeds for s in curve_seeds):
         # Fig. 1/2 draw the configured seeds that were run (all of them with fewer seeds)
         raise ConfigError(f"config key 'figures.curve_seeds': none of {curve_seeds} is in 'seeds'")
     if "chain" in envs and figs["fig1_m"] not in envs["chain"]["ms"]:
@@ -223,7 +235,10 @@ def check_config(config: dict) -> None:
         for key in ("fig2_m_thick", "fig2_m_runs"):
             if figs[key] not in envs["hallway"]["ms"]:
                 raise ConfigError(f"config key 'figures.{key}': {figs[key]} is not in envs.hallway.ms")
-    t1 = config["theorem1"]
+
+
+def _check_theorem1(t1: dict, envs: dict) -> None:
+    """``theorem1``: its envs are configured, its deltas in ``(gamma, 1)``, its ``learned_m`` run."""
     for env, deltas in t1["deltas"].items():
         if env not in envs:
             raise ConfigError(f"config key 'theorem1.deltas.{env}': env is not configured under 'envs'")
@@ -235,8 +250,6 @@ def check_config(config: dict) -> None:
                 )
         if t1["learned_m"] not in envs[env]["ms"]:
             raise ConfigError(f"config key 'theorem1.learned_m': {t1['learned_m']} is not in envs.{env}.ms")
-    if config.get("saem", {}).get("variant") == "finite" and "horizon" not in config["saem"]:
-        raise ConfigError("config key 'saem.horizon': required when saem.variant is 'finite'")
 
 
 def run_targets(config: dict, suffix: str = ".parquet", results: str | None = None) -> list[str]:
