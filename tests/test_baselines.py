@@ -11,9 +11,9 @@ from conftest import random_model
 from saem_repro.evaluation.exact import mdp_policy_q, policy_value
 from saem_repro.learners.baselines import METHODS, behaviour_policy, greedy_policy, run_baseline
 from saem_repro.learners.baselines import kernels as bk
-from saem_repro.learners.baselines.reference import reference_run
 from saem_repro.learners.baselines.runner import _hyper
 from saem_repro.models import chain
+from saem_repro.oracles.baselines_reference import reference_run
 from saem_repro.planners.mdp import optimal_mdp
 from saem_repro.sampling import kernels as sk
 from saem_repro.sampling.sampler import SaemSampler, iteration_key

@@ -16,9 +16,9 @@ import yaml
 from conftest import random_model, random_policy
 
 from saem_repro.analysis import beyond
+from saem_repro.evaluation.expected_statistic import expected_statistic
 from saem_repro.learners.saem import DEFAULT_SCHEDULE, parse_schedule, policy_from_q
 from saem_repro.models import chain, hallway
-from saem_repro.oracles.expected_statistic import expected_statistic
 from saem_repro.planners.mdp import optimal_mdp
 from saem_repro.sampling.sampler import SaemSampler, iteration_key
 

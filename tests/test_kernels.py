@@ -2,7 +2,7 @@
 
 * the statistic of eq. 38 (and eqs. 33-34, 15-16) equals the O(T^2) pure-Python
   definition on the very same trajectories, for the chain MDP and the Hallway POMDP;
-* its Monte Carlo mean matches the exact expectation of :mod:`saem_repro.oracles.expected_statistic`;
+* its Monte Carlo mean matches the exact expectation of :mod:`saem_repro.evaluation.expected_statistic`;
 * the sampled starts, observations, actions, transitions and lengths follow the model;
 * the RNG streams, their documented consumption order (``uniforms_used``), determinism
   across keys and thread counts, the alias tables, and argument validation;
@@ -24,9 +24,9 @@ import pytest
 from scipy import stats
 
 from saem_repro.cli import main
+from saem_repro.evaluation.expected_statistic import expected_statistic
 from saem_repro.models import chain, hallway
 from saem_repro.models.tabular import TabularModel
-from saem_repro.oracles.expected_statistic import expected_statistic
 from saem_repro.oracles.reference import reference_statistic, replay_trajectories
 from saem_repro.sampling import kernels
 from saem_repro.sampling.sampler import SaemSampler, iteration_key

@@ -18,8 +18,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from saem_repro.evaluation.expected_statistic import expected_statistic
 from saem_repro.models import chain, hallway
-from saem_repro.oracles.expected_statistic import expected_statistic
 from saem_repro.oracles.vectorized import InverseCdf, VectorizedSampler
 from saem_repro.sampling.sampler import SaemSampler
 

@@ -30,10 +30,10 @@ import pandas as pd
 from numba import njit
 
 from saem_repro.evaluation.exact import make_value_function, mdp_policy_q
+from saem_repro.evaluation.expected_statistic import expected_statistic
 from saem_repro.learners import saem as saem_mod
 from saem_repro.learners.baselines import METHODS, log_checkpoints, run_baseline
 from saem_repro.models.tabular import TabularModel
-from saem_repro.oracles.expected_statistic import expected_statistic
 from saem_repro.sampling import kernels as sampling_kernels
 from saem_repro.sampling.sampler import SaemSampler
 
@@ -317,7 +317,7 @@ def exact_em(
 
     Returns the table ``iteration, value`` (exact value of ``pi_k``) and the policies
     (``(iterations + 1, X, A)``). ``E[S]`` is truncated with entry error ``<= tol``
-    (:func:`saem_repro.oracles.expected_statistic.expected_statistic`).
+    (:func:`saem_repro.evaluation.expected_statistic.expected_statistic`).
     """
     steps = saem_mod.parse_schedule(schedule or saem_mod.DEFAULT_SCHEDULE)
     value_of = make_value_function(model)

@@ -1,1 +1,2 @@
-"""Evaluation: exact values of policies (linear systems) and Monte Carlo simulation."""
+"""Evaluation: exact values of policies (linear systems), the exact expected SAEM statistic and
+Monte Carlo simulation."""

@@ -1,1 +1,1 @@
-"""Test oracles: plain-Python reference sampler, NumPy-vectorised sampler, exact expected statistic."""
+"""Test oracles: plain-Python reference sampler, NumPy-vectorised sampler, plain-Python baselines."""

@@ -8,6 +8,10 @@ sampler's packed alias tables (:func:`saem_repro.sampling.kernels.draw_outcome`,
 rule that the sampler's tests check against a plain-Python one), in the order the
 kernels' module docstring states. Given the same inputs it must produce the same
 trajectories (hence the same visit counts) and the same tables up to rounding.
+
+The oracle takes no defaults and no validation from the learners: every hyper-parameter of
+the method is given explicitly (:data:`HYPER_PARAMETERS`), and the behaviour kind
+(epsilon-greedy or softmax) follows from the method's name.
 """
 
 from __future__ import annotations
@@ -16,11 +20,23 @@ import math
 
 import numpy as np
 
-from saem_repro.learners.baselines.runner import METHODS, _hyper
 from saem_repro.models.tabular import TabularModel
 from saem_repro.sampling import kernels as sk
 from saem_repro.sampling.kernels import draw_outcome as packed_draw
 from saem_repro.sampling.sampler import SaemSampler, iteration_key
+
+#: The hyper-parameters of each method, all required (the learners' table of methods and
+#: their defaults is deliberately not imported: the oracle is written from the equations).
+HYPER_PARAMETERS = {
+    "mc_egreedy": ("eps", "alpha"),
+    "mc_softmax": ("tau", "alpha"),
+    "qlearning": ("eps", "alpha"),
+    "sarsa_lambda": ("eps", "alpha", "lam"),
+    "reinforce": ("alpha", "beta"),
+}
+
+#: Behaviour kinds of :func:`_behaviour` (the kernels' ``KIND_EPSILON``, ``KIND_SOFTMAX``).
+_EPSILON, _SOFTMAX = 0, 1
 
 
 class _Stream:
@@ -47,7 +63,7 @@ class _Stream:
 def _behaviour(kind: int, param: float, row: list[float]) -> list[float]:
     A = len(row)
     best = max(row)
-    if kind == 0:
+    if kind == _EPSILON:
         ties = [a for a in range(A) if row[a] == best]
         return [param / A + ((1.0 - param) / len(ties) if row[a] == best else 0.0) for a in range(A)]
     z = [math.exp((v - best) / param) for v in row]
@@ -66,10 +82,17 @@ def _draw(p: list[float], u: float) -> int:
 def reference_run(
     model: TabularModel, method: str, *, seed: int, n_episodes: int, delta=None, q0: float = 0.0, **hyper
 ):
-    """``(q, visits, aux, env_steps)`` after ``n_episodes`` episodes of ``method``."""
-    meth = METHODS[method]
-    h, hp = _hyper(meth, hyper)
-    kind, param = int(hp[0]), float(hp[1])
+    """``(q, visits, aux, env_steps)`` after ``n_episodes`` episodes of ``method``.
+
+    ``hyper`` holds exactly the method's :data:`HYPER_PARAMETERS` (``eps`` or ``tau`` is the
+    behaviour's parameter; REINFORCE's softmax has temperature 1)."""
+    if method not in HYPER_PARAMETERS:
+        raise ValueError(f"method: {method!r} is not one of {', '.join(HYPER_PARAMETERS)}")
+    if set(hyper) != set(HYPER_PARAMETERS[method]):
+        raise ValueError(f"{method}: give exactly {', '.join(HYPER_PARAMETERS[method])}, got {sorted(hyper)}")
+    h = {k: float(v) for k, v in hyper.items()}
+    kind = _SOFTMAX if method == "mc_softmax" else _EPSILON
+    param = h.get("eps", h.get("tau", 1.0))
     sampler = SaemSampler(model, variant="infinite", delta=delta)
     me = sampler.model_tables.entries
     lay = [int(v) for v in sampler.model_tables.layout]
@@ -99,11 +122,11 @@ def reference_run(
         x = packed_draw(me, z_off + s * z_w, z_w, rng.word()) if model.is_pomdp else s
         E = [[0.0] * A for _ in range(X)]
         if method == "sarsa_lambda":
-            a = _draw(_behaviour(0, param, Q[x]), rnd())
+            a = _draw(_behaviour(_EPSILON, param, Q[x]), rnd())
         episode = []
         for t in range(T + 1):
             if method != "sarsa_lambda":
-                p = _behaviour(1 if reinforce else kind, 1.0 if reinforce else param, Q[x])
+                p = _behaviour(_SOFTMAX if reinforce else kind, 1.0 if reinforce else param, Q[x])
                 a = _draw(p, rnd())
             s2 = packed_draw(me, p_off + (a * S + s) * p_w, p_w, rng.word())
             r = float(r01[(a * S + s) * S + s2])
@@ -113,7 +136,7 @@ def reference_run(
                 Q[x][a] += h["alpha"] * (r + gamma * max(Q[x2]) - Q[x][a])
             elif method == "sarsa_lambda":
                 N[x][a] += 1
-                p2 = _behaviour(0, param, Q[x2])
+                p2 = _behaviour(_EPSILON, param, Q[x2])
                 if t < T:
                     a2 = _draw(p2, rnd())
                     target = Q[x2][a2]
@@ -149,7 +172,7 @@ def reference_run(
             for t in range(T, -1, -1):
                 x_t, a_t, _ = episode[t]
                 N[x_t][a_t] += 1
-                p = _behaviour(1, 1.0, Q[x_t])
+                p = _behaviour(_SOFTMAX, 1.0, Q[x_t])
                 c = rho**t * (returns[t] - base[x_t])
                 for v in range(A):
                     grad[x_t][v] += c * ((1.0 if v == a_t else 0.0) - p[v])

@@ -1,7 +1,10 @@
 """Exact expectation of the SAEM statistic ``S`` (eq. 38) under a known model.
 
 The kernels estimate ``S`` by sampling; this module computes ``E[S]`` by propagating
-occupancies, for testing the kernels and for exact ("expected") EM comparisons. Since
+occupancies: an exact, model-based evaluation like :mod:`saem_repro.evaluation.exact`. It
+is the E-step of exact ("expected") EM, the ``m -> infinity`` limit of SAEM
+(:func:`saem_repro.analysis.beyond.exact_em`), and the exact mean the kernels' Monte Carlo
+tests compare against. Since
 the length ``T`` is drawn before, and independently of, the trajectory, the prefix up to
 ``t`` has the same law for every ``T >= t``, hence for every variant
 
