@@ -688,6 +688,29 @@ def test_warm_jit_cli_prints_the_table(capsys):
     assert len(lines) == 1 + 19  # header + one row per (kernel, model, variant) of warm_jit
 
 
+def test_warm_jit_warms_the_chosen_families_in_a_fixed_order():
+    """``--kinds`` selects families; the report lists them in the order of KINDS, one row
+    per timed call with the report's columns and a consistent ``source``."""
+    from saem_repro.warm_jit import KINDS, parse_kinds
+
+    assert parse_kinds("all") == KINDS
+    assert parse_kinds(" fsc, saem ") == ("fsc", "saem")
+    report = warm_jit(("perseus", "fsc"))
+    assert list(report.columns) == WARM_JIT_COLUMNS
+    assert list(report["kernel"]) == ["fsc_statistic", "fsc_statistic_parallel", "perseus"]
+    expected_source = np.where(
+        report["cache_misses"] > 0, "compiled", np.where(report["cache_hits"] > 0, "cache", "none")
+    )
+    assert list(report["source"]) == list(expected_source)
+
+
+@pytest.mark.parametrize("kinds", ["gpu", "saem,,gpu", ","])
+def test_warm_jit_cli_rejects_an_unknown_family(kinds, capsys):
+    assert main(["warm-jit", "--kinds", kinds]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("saem-repro warm-jit: error: --kinds") and "saem, fsc, perseus, baselines" in err
+
+
 @pytest.mark.parametrize("env", ["chain", "hallway"])
 def test_serial_and_parallel_kernels_are_bit_identical(env):
     """The size-based choice between the two kernels can never change a result."""

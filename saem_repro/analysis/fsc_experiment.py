@@ -34,23 +34,6 @@ def _model(env: str):
     return load_env(env)
 
 
-def warm_fsc_kernels() -> str:
-    """Compile (or load from Numba's cache) the serial and threaded FSC kernels; a report."""
-    from saem_repro.models import hallway
-    from saem_repro.policies.fsc import FiniteStateController
-    from saem_repro.sampling.fsc_sampler import FscSampler
-
-    model = hallway()
-    sampler = FscSampler(model, delta=0.99)
-    fsc = FiniteStateController.uniform(2, model.n_policy_inputs, model.n_actions)
-    lines = []
-    for parallel in (False, True):
-        t0 = time.perf_counter()
-        sampler.fsc_statistic(fsc, 4, 1, parallel=parallel)
-        lines.append(f"fsc_statistic parallel={parallel}\t{time.perf_counter() - t0:.3f} s")
-    return "\n".join(lines) + "\n"
-
-
 def run_cell(
     env: str,
     label: str,
@@ -347,8 +330,6 @@ def main(argv: list[str] | None = None) -> int:
     rep.add_argument(
         "--figure-runs", nargs="+", default=None, help="runs drawn in the figure (default: --runs)"
     )
-    w = sub.add_parser("warm-jit")
-    w.add_argument("--out", required=True)
     try:
         args = p.parse_args(argv)
     except SystemExit as exc:
@@ -378,8 +359,6 @@ def main(argv: list[str] | None = None) -> int:
             )
             with atomic_path(args.out) as tmp:
                 table.to_parquet(tmp, index=False)
-        elif args.cmd == "warm-jit":
-            write_text_atomic(args.out, warm_fsc_kernels())
         elif args.cmd == "gradient":
             if not args.lr > 0:
                 return _fail(f"fsc_experiment gradient: error: --lr {args.lr!r}: must be > 0")

@@ -1,4 +1,4 @@
-"""``saem-repro warm-jit`` (compile every Numba kernel into the on-disk cache) and
+"""``saem-repro warm-jit`` (compile Numba kernel families into the on-disk cache) and
 ``saem-repro info`` (the provenance record of this install)."""
 
 from __future__ import annotations
@@ -17,19 +17,27 @@ def add_warm_jit_parser(sub) -> None:
     jit = add_command(
         sub,
         "warm-jit",
-        "compile every Numba kernel into the on-disk cache; report times",
-        "Compile (or load from the on-disk cache) every Numba kernel; print a report.",
+        "compile the chosen Numba kernel families into the on-disk cache; report times",
+        "Compile (or load from the on-disk cache) the Numba kernels of --kinds; print a report.",
     )
     jit.add_argument("--out", default=None, help="also write the report as a .tsv (default: stdout only)")
+    jit.add_argument(
+        "--kinds",
+        default="saem",
+        help="kernel families, comma-separated: saem, fsc, perseus, baselines, or all (default: saem)",
+    )
 
 
 def warm_jit(args: argparse.Namespace) -> None:
-    """``saem-repro warm-jit``: compile or load every kernel; print (and write) the report."""
+    """``saem-repro warm-jit``: compile or load the kernels of ``--kinds``; print (and write)
+    the report."""
+    from saem_repro.warm_jit import parse_kinds
     from saem_repro.warm_jit import warm_jit as warm
 
+    kinds = parse_kinds(args.kinds)
     if args.out:
         check_output_path("--out", args.out, (".tsv",))
-    report = warm()
+    report = warm(kinds)
     text = report.to_csv(sep="\t", index=False)
     print(text, end="")
     if args.out:

@@ -27,12 +27,28 @@ wildcard_constraints:
     benv="[a-z]+",
 
 
+rule beyond_warm_jit:
+    """Compile the baselines' kernels, the comparison's SAEM curve and Perseus into Numba's
+    on-disk cache once, before the learners, ablations and the solver fan out (after the
+    memoryless kernels of warm_jit)."""
+    conda:
+        "../envs/saem-repro.yaml"
+    input:
+        "results/jit/compile.tsv",
+    output:
+        "results/jit/beyond_compile.tsv",
+    log:
+        "logs/beyond/warm_jit.log",
+    shell:
+        "python -m saem_repro warm-jit --kinds baselines,perseus --out {output} > {log} 2>&1"
+
+
 rule beyond_learners:
     """Tune one algorithm on tuning seeds, then run it on the reported seeds."""
     conda:
         "../envs/saem-repro.yaml"
     input:
-        jit="results/jit/compile.tsv",  # profile-independent (models.smk)
+        jit="results/jit/beyond_compile.tsv",  # profile-independent (beyond_warm_jit)
     output:
         tune=f"{RESULTS}/beyond/tune/{{benv}}/{{algo}}.csv",
         runs=f"{RESULTS}/beyond/runs/{{benv}}/{{algo}}.parquet",
@@ -54,7 +70,7 @@ rule beyond_ablation:
     conda:
         "../envs/saem-repro.yaml"
     input:
-        jit="results/jit/compile.tsv",  # profile-independent (models.smk)
+        jit="results/jit/beyond_compile.tsv",  # profile-independent (beyond_warm_jit)
     output:
         runs=f"{RESULTS}/beyond/ablations/{{what}}_{{benv}}.parquet",
         footnote=f"{RESULTS}/beyond/ablations/{{what}}_{{benv}}.footnote.csv",
@@ -81,6 +97,8 @@ rule beyond_solver:
     """Perseus on Hallway (the point-based solver's value: a reference line of the figure)."""
     conda:
         "../envs/saem-repro.yaml"
+    input:
+        jit="results/jit/beyond_compile.tsv",  # profile-independent (beyond_warm_jit)
     output:
         f"{RESULTS}/solve/hallway/solve.csv",
     log:

@@ -6,17 +6,18 @@ include: "fsc_common.smk"
 
 
 rule fsc_warm_jit:
-    """Compile the FSC kernels into Numba's on-disk cache once, before the runs fan out."""
+    """Compile the FSC kernels into Numba's on-disk cache once, before the runs fan out
+    (after the memoryless kernels of warm_jit, which the FSC sampler shares)."""
     conda:
         "../envs/saem-repro.yaml"
     input:
         "results/jit/compile.tsv",
     output:
-        "results/jit/fsc_compile.txt",
+        "results/jit/fsc_compile.tsv",
     log:
         "logs/fsc/warm_jit.log",
     shell:
-        "python -m saem_repro.analysis.fsc_experiment warm-jit --out {output} > {log} 2>&1"
+        "python -m saem_repro warm-jit --kinds fsc --out {output} > {log} 2>&1"
 
 
 rule fsc_runs:
@@ -24,7 +25,7 @@ rule fsc_runs:
     conda:
         "../envs/saem-repro.yaml"
     input:
-        jit="results/jit/fsc_compile.txt",
+        jit="results/jit/fsc_compile.tsv",
     output:
         "results/fsc/runs/{fenv}/{init}/N{n}/m{m}_k{it}.parquet",
     log:

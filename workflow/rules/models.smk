@@ -23,8 +23,9 @@ rule builtin_model:
 
 
 rule warm_jit:
-    """Compile every Numba kernel once into the on-disk cache before the runs fan out (one
-    profile-independent output: the cache is shared, and the fsc/beyond targets need it)."""
+    """Compile the memoryless SAEM kernels once into the on-disk cache before the runs fan
+    out (one profile-independent output: the cache is shared, and the fsc/beyond targets
+    need it; their own kernels are warmed by fsc_warm_jit and beyond_warm_jit)."""
     conda:
         "../envs/saem-repro.yaml"
     output:
@@ -36,4 +37,4 @@ rule warm_jit:
         mem_mb=res("warm_jit", 1000, 10)["mem_mb"],
         runtime=res("warm_jit", 1000, 10)["runtime"],
     shell:
-        "python -m saem_repro warm-jit --out {output} > {log} 2>&1"
+        "python -m saem_repro warm-jit --kinds saem --out {output} > {log} 2>&1"
