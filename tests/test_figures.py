@@ -18,7 +18,7 @@ Running::
 Regenerating the baselines (after an intended change of a figure or of the reference
 data; inspect the new PNGs before committing them)::
 
-    python tests/make_reference_data.py --runs RUNS.parquet  # or --placeholder
+    python tests/make_reference_data.py --runs RUNS.parquet
     pytest tests/test_figures.py --mpl-generate-path=tests/baseline
 
 Tolerance. pytest-mpl fails a test when the RMS of the pixel difference (0..255 grey
