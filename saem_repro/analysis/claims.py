@@ -129,133 +129,161 @@ def _values(values: np.ndarray) -> str:
     return ", ".join(f"{v:.4g}" for v in np.sort(values))
 
 
+def _chain_claims(runs: pd.DataFrame, references: pd.DataFrame, figures: dict) -> list[Claim]:
+    """Fig. 1's claims: m = ``figures["fig1_m"]`` finds the optimum in all runs; m = 10 is often trapped."""
+    claims: list[Claim] = []
+    v_star, _ = best_reference(references, "chain")
+    m1 = figures["fig1_m"]
+    finals = _finals(runs, "chain", m1)
+    if finals.size:
+        claims.append(
+            _count(
+                f"Chain, m = {m1}: SAEM locates the optimal policy in all runs (Fig. 1).",
+                f"a run succeeds when its final value is within {WITHIN:.0%} of V*(1) = {v_star:.4f}; "
+                f"reproduced if all runs succeed, partly if at least {MOST:.0%} do",
+                finals >= v_star - WITHIN * abs(v_star),
+                _all_runs,
+                finals,
+                f"final values {_values(finals)}",
+            )
+        )
+    finals = _finals(runs, "chain", 10)
+    if finals.size:
+        claims.append(
+            _count(
+                "Chain, m = 10: SAEM often converges to suboptimal policies (local maxima).",
+                f"a run succeeds when its final value is more than {WITHIN:.0%} below V*(1); "
+                f"'often' = at least {OFTEN:.0%} of runs (partly: at least one)",
+                finals < v_star - WITHIN * abs(v_star),
+                _often,
+                finals,
+                f"final values {_values(finals)}",
+            )
+        )
+    return claims
+
+
+def _hallway_claims(runs: pd.DataFrame, references: pd.DataFrame, mt: int, mr: int) -> list[Claim]:
+    """Fig. 2's claims: m = ``mt`` consistently heads for high values; m = ``mr`` is often trapped."""
+    claims: list[Claim] = []
+    best, _ = best_reference(references, "hallway")
+    big, small = _finals(runs, "hallway", mt), _finals(runs, "hallway", mr)
+    if big.size:
+        spread = small.std(ddof=1) if small.size > 1 else float("nan")
+        narrower = bool(big.size > 1 and big.std(ddof=1) < spread)
+        claims.append(
+            _count(
+                f"Hallway, m = {mt}: SAEM consistently heads for high-value policies (small error bars, Fig. 2).",
+                f"a run succeeds when its final value is at least {HIGH:.0%} of the best memoryless value "
+                f"{best:.4f}; reproduced if all runs succeed and the spread (std) is smaller than at m = {mr}, "
+                f"partly if at least {MOST:.0%} succeed",
+                big >= HIGH * best,
+                lambda f: (
+                    "reproduced"
+                    if f == 1.0 and narrower
+                    else ("partly reproduced" if f >= MOST else "not reproduced")
+                ),
+                big,
+                f"std {big.std(ddof=1):.3g} at m = {mt} vs {spread:.3g} at m = {mr}; "
+                f"{int((big >= best - WITHIN * best).sum())}/{big.size} within {WITHIN:.0%} of the best memoryless value",
+            )
+        )
+    if small.size:
+        claims.append(
+            _count(
+                f"Hallway, m = {mr}: SAEM often gets trapped in local maxima (e.g. two of the five runs in Fig. 2).",
+                f"a run succeeds (is trapped) when its final value is below {HIGH:.0%} of the best memoryless "
+                f"value {best:.4f}; 'often' = at least {OFTEN:.0%} of runs (partly: at least one)",
+                small < HIGH * best,
+                _often,
+                small,
+                f"final values {_values(small)}",
+            )
+        )
+    return claims
+
+
+def _hallway_context(runs: pd.DataFrame, references: pd.DataFrame) -> Claim:
+    """Footnote 3 (model-based solvers reach about 1): context only, no verdict."""
+    best, _ = best_reference(references, "hallway")
+    ref = references[references["env"] == "hallway"].set_index("reference")["value"]
+    all_final = np.concatenate(
+        [_finals(runs, "hallway", int(m)) for m in sorted(runs[runs["env"] == "hallway"]["m"].unique())]
+    )
+    return Claim(
+        "Hallway: model-based POMDP solvers reach a value of about 1 (footnote 3).",
+        "context",
+        "context only: a memoryless policy (SAEM's class) cannot beat the best belief-based policy",
+        0,
+        0,
+        float("nan"),
+        float("nan"),
+        float("nan"),
+        measured=(
+            f"best memoryless value {best:.4f} (deterministic {ref.get('best_deterministic_memoryless', float('nan')):.4f}); "
+            f"best SAEM run {all_final.max():.4f}; fully observable MDP optimum {ref.get('mdp_optimum', float('nan')):.4f}"
+        ),
+    )
+
+
+def _theorem1_claims(theorem1: pd.DataFrame) -> list[Claim]:
+    """Theorem 1: the exact identities hold to IDENTITY_TOL; the Monte Carlo check agrees with them."""
+    claims: list[Claim] = []
+    exact_ok = (theorem1["ratio_error"].abs() <= IDENTITY_TOL) & (
+        theorem1["original_identity_error"].abs() <= IDENTITY_TOL
+    )
+    claims.append(
+        _count(
+            "Theorem 1: p(R=1) of the new mixture (17) equals (1 - γ/δ) V(π); eq. (8): V = p(R=1)/(1 - γ).",
+            f"a (policy, δ) row succeeds when both identities hold to {IDENTITY_TOL:g} (exact double sum vs "
+            "linear solve); reproduced if all rows do",
+            exact_ok.to_numpy(),
+            _all_runs,
+            measured=f"max |ratio - (1 - γ/δ)| = {theorem1['ratio_error'].abs().max():.2e}",
+        )
+    )
+    covers = theorem1["mc_covers"].to_numpy(dtype=bool)
+    precise = bool((theorem1.get("mc_rel_halfwidth", pd.Series([np.inf])) <= MC_REL_HALFWIDTH).all())
+    rejects = bool(theorem1.get("mc_rejects_shift", pd.Series([False])).all())
+    lo, hi = wilson_interval(int(covers.sum()), covers.size, 0.95)
+    calibrated = lo <= 0.95 <= hi
+    claims.append(
+        _count(
+            "Theorem 1, independently: a Monte Carlo estimate sampling (T, t, ξ) as eq. (27) agrees with it.",
+            f"a row succeeds when its 95 % interval covers the exact likelihood; reproduced if the coverage "
+            f"interval contains 0.95, every half-width is at most {MC_REL_HALFWIDTH:.0%} of the likelihood and "
+            f"every interval excludes the likelihood at δ ± {SHIFT}",
+            covers,
+            lambda f: "reproduced" if calibrated and precise and rejects else "not reproduced",
+            measured=(
+                f"max relative half-width {theorem1['mc_rel_halfwidth'].max():.4f}; "
+                f"δ ± {SHIFT} rejected in {int(theorem1['mc_rejects_shift'].sum())}/{len(theorem1)} rows; "
+                f"{int(theorem1['n_mc'].min()):,}–{int(theorem1['n_mc'].max()):,} samples per row"
+            )
+            if "mc_rel_halfwidth" in theorem1
+            else "",
+        )
+    )
+    return claims
+
+
 def section6_claims(
     runs: pd.DataFrame, references: pd.DataFrame, theorem1: pd.DataFrame | None, figures: dict
 ) -> list[Claim]:
-    """Evaluate each Section 6 claim that the configured experiments can speak to."""
+    """Evaluate each Section 6 claim that the configured experiments can speak to.
+
+    In order: the chain's (Fig. 1), Hallway's (Fig. 2 and footnote 3, context only) and
+    Theorem 1's, each only when its env or table is present."""
     claims: list[Claim] = []
     envs = set(runs["env"])
     if "chain" in envs:
-        v_star, _ = best_reference(references, "chain")
-        m1 = figures["fig1_m"]
-        finals = _finals(runs, "chain", m1)
-        if finals.size:
-            claims.append(
-                _count(
-                    f"Chain, m = {m1}: SAEM locates the optimal policy in all runs (Fig. 1).",
-                    f"a run succeeds when its final value is within {WITHIN:.0%} of V*(1) = {v_star:.4f}; "
-                    f"reproduced if all runs succeed, partly if at least {MOST:.0%} do",
-                    finals >= v_star - WITHIN * abs(v_star),
-                    _all_runs,
-                    finals,
-                    f"final values {_values(finals)}",
-                )
-            )
-        finals = _finals(runs, "chain", 10)
-        if finals.size:
-            claims.append(
-                _count(
-                    "Chain, m = 10: SAEM often converges to suboptimal policies (local maxima).",
-                    f"a run succeeds when its final value is more than {WITHIN:.0%} below V*(1); "
-                    f"'often' = at least {OFTEN:.0%} of runs (partly: at least one)",
-                    finals < v_star - WITHIN * abs(v_star),
-                    _often,
-                    finals,
-                    f"final values {_values(finals)}",
-                )
-            )
+        claims += _chain_claims(runs, references, figures)
     mt, mr = figures["fig2_m_thick"], figures["fig2_m_runs"]
     if "hallway" in envs:
-        best, _ = best_reference(references, "hallway")
-        big, small = _finals(runs, "hallway", mt), _finals(runs, "hallway", mr)
-        if big.size:
-            spread = small.std(ddof=1) if small.size > 1 else float("nan")
-            narrower = bool(big.size > 1 and big.std(ddof=1) < spread)
-            claims.append(
-                _count(
-                    f"Hallway, m = {mt}: SAEM consistently heads for high-value policies (small error bars, Fig. 2).",
-                    f"a run succeeds when its final value is at least {HIGH:.0%} of the best memoryless value "
-                    f"{best:.4f}; reproduced if all runs succeed and the spread (std) is smaller than at m = {mr}, "
-                    f"partly if at least {MOST:.0%} succeed",
-                    big >= HIGH * best,
-                    lambda f: (
-                        "reproduced"
-                        if f == 1.0 and narrower
-                        else ("partly reproduced" if f >= MOST else "not reproduced")
-                    ),
-                    big,
-                    f"std {big.std(ddof=1):.3g} at m = {mt} vs {spread:.3g} at m = {mr}; "
-                    f"{int((big >= best - WITHIN * best).sum())}/{big.size} within {WITHIN:.0%} of the best memoryless value",
-                )
-            )
-        if small.size:
-            claims.append(
-                _count(
-                    f"Hallway, m = {mr}: SAEM often gets trapped in local maxima (e.g. two of the five runs in Fig. 2).",
-                    f"a run succeeds (is trapped) when its final value is below {HIGH:.0%} of the best memoryless "
-                    f"value {best:.4f}; 'often' = at least {OFTEN:.0%} of runs (partly: at least one)",
-                    small < HIGH * best,
-                    _often,
-                    small,
-                    f"final values {_values(small)}",
-                )
-            )
-        ref = references[references["env"] == "hallway"].set_index("reference")["value"]
-        all_final = np.concatenate(
-            [_finals(runs, "hallway", int(m)) for m in sorted(runs[runs["env"] == "hallway"]["m"].unique())]
-        )
-        claims.append(
-            Claim(
-                "Hallway: model-based POMDP solvers reach a value of about 1 (footnote 3).",
-                "context",
-                "context only: a memoryless policy (SAEM's class) cannot beat the best belief-based policy",
-                0,
-                0,
-                float("nan"),
-                float("nan"),
-                float("nan"),
-                measured=(
-                    f"best memoryless value {best:.4f} (deterministic {ref.get('best_deterministic_memoryless', float('nan')):.4f}); "
-                    f"best SAEM run {all_final.max():.4f}; fully observable MDP optimum {ref.get('mdp_optimum', float('nan')):.4f}"
-                ),
-            )
-        )
+        claims += _hallway_claims(runs, references, mt, mr)
+        claims.append(_hallway_context(runs, references))
     if theorem1 is not None and not theorem1.empty:
-        exact_ok = (theorem1["ratio_error"].abs() <= IDENTITY_TOL) & (
-            theorem1["original_identity_error"].abs() <= IDENTITY_TOL
-        )
-        claims.append(
-            _count(
-                "Theorem 1: p(R=1) of the new mixture (17) equals (1 - γ/δ) V(π); eq. (8): V = p(R=1)/(1 - γ).",
-                f"a (policy, δ) row succeeds when both identities hold to {IDENTITY_TOL:g} (exact double sum vs "
-                "linear solve); reproduced if all rows do",
-                exact_ok.to_numpy(),
-                _all_runs,
-                measured=f"max |ratio - (1 - γ/δ)| = {theorem1['ratio_error'].abs().max():.2e}",
-            )
-        )
-        covers = theorem1["mc_covers"].to_numpy(dtype=bool)
-        precise = bool((theorem1.get("mc_rel_halfwidth", pd.Series([np.inf])) <= MC_REL_HALFWIDTH).all())
-        rejects = bool(theorem1.get("mc_rejects_shift", pd.Series([False])).all())
-        lo, hi = wilson_interval(int(covers.sum()), covers.size, 0.95)
-        calibrated = lo <= 0.95 <= hi
-        claims.append(
-            _count(
-                "Theorem 1, independently: a Monte Carlo estimate sampling (T, t, ξ) as eq. (27) agrees with it.",
-                f"a row succeeds when its 95 % interval covers the exact likelihood; reproduced if the coverage "
-                f"interval contains 0.95, every half-width is at most {MC_REL_HALFWIDTH:.0%} of the likelihood and "
-                f"every interval excludes the likelihood at δ ± {SHIFT}",
-                covers,
-                lambda f: "reproduced" if calibrated and precise and rejects else "not reproduced",
-                measured=(
-                    f"max relative half-width {theorem1['mc_rel_halfwidth'].max():.4f}; "
-                    f"δ ± {SHIFT} rejected in {int(theorem1['mc_rejects_shift'].sum())}/{len(theorem1)} rows; "
-                    f"{int(theorem1['n_mc'].min()):,}–{int(theorem1['n_mc'].max()):,} samples per row"
-                )
-                if "mc_rel_halfwidth" in theorem1
-                else "",
-            )
-        )
+        claims += _theorem1_claims(theorem1)
     return claims
 
 

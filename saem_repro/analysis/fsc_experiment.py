@@ -304,7 +304,8 @@ def _required(parser: argparse.ArgumentParser, *options) -> None:
         parser.add_argument(flag, type=kind, required=True)
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> _Parser:
+    """The command line: the ``runs``, ``gradient`` and ``report`` subcommands."""
     p = _Parser(prog="fsc_experiment")
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
     r = sub.add_parser("runs")
@@ -330,63 +331,78 @@ def main(argv: list[str] | None = None) -> int:
     rep.add_argument(
         "--figure-runs", nargs="+", default=None, help="runs drawn in the figure (default: --runs)"
     )
+    return p
+
+
+def _cmd_runs(args: argparse.Namespace) -> int:
+    from saem_repro.learners.saem import parse_schedule
+    from saem_repro.learners.saem_fsc import parse_init
+
+    parse_schedule(args.schedule)
+    parse_init(args.init)
+    table = run_cell(
+        args.env,
+        args.label,
+        args.nodes,
+        args.m,
+        args.seeds,
+        args.iterations,
+        args.schedule,
+        args.delta,
+        args.init,
+        args.checkpoints,
+        prior=args.prior,
+        prior_until=args.prior_until,
+        restarts=args.restarts,
+        select_at=args.select_at,
+    )
+    with atomic_path(args.out) as tmp:
+        table.to_parquet(tmp, index=False)
+    return 0
+
+
+def _cmd_gradient(args: argparse.Namespace) -> int:
+    if not args.lr > 0:
+        return _fail(f"fsc_experiment gradient: error: --lr {args.lr!r}: must be > 0")
+    write_csv(gradient_cell(args.env, args.label, args.nodes, args.restarts, args.steps, args.lr), args.out)
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from saem_repro.analysis.plotting import save_figure
+
+    runs = pd.concat([pd.read_parquet(f) for f in args.runs], ignore_index=True)
+    drawn = (
+        runs
+        if args.figure_runs is None
+        else pd.concat([pd.read_parquet(f) for f in args.figure_runs], ignore_index=True)
+    )
+    grad = pd.concat([pd.read_csv(f) for f in args.gradient], ignore_index=True)
+    table = summarise(runs, grad)
+    write_csv(table, args.csv)
+    write_text_atomic(args.md, markdown(table, grad))
+    for env in sorted(drawn["env"].unique()):
+        stem = Path(f"{args.figure}_{env}")
+        # The drawn runs (the main grid): the most common iteration count of each m.
+        main = drawn[drawn["env"] == env]
+        its = main.groupby("m")["iterations"].agg(lambda v: v.value_counts().idxmax()).to_dict()
+        save_figure(plot_fsc(main, grad, env, None, its), stem)
+    return 0
+
+
+_COMMANDS = {"runs": _cmd_runs, "gradient": _cmd_gradient, "report": _cmd_report}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line (module docstring); returns the exit status (0, or 2 for bad input)."""
     try:
-        args = p.parse_args(argv)
+        args = _parser().parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
     try:
-        if args.cmd == "runs":
-            from saem_repro.learners.saem import parse_schedule
-            from saem_repro.learners.saem_fsc import parse_init
-
-            parse_schedule(args.schedule)
-            parse_init(args.init)
-            table = run_cell(
-                args.env,
-                args.label,
-                args.nodes,
-                args.m,
-                args.seeds,
-                args.iterations,
-                args.schedule,
-                args.delta,
-                args.init,
-                args.checkpoints,
-                prior=args.prior,
-                prior_until=args.prior_until,
-                restarts=args.restarts,
-                select_at=args.select_at,
-            )
-            with atomic_path(args.out) as tmp:
-                table.to_parquet(tmp, index=False)
-        elif args.cmd == "gradient":
-            if not args.lr > 0:
-                return _fail(f"fsc_experiment gradient: error: --lr {args.lr!r}: must be > 0")
-            write_csv(
-                gradient_cell(args.env, args.label, args.nodes, args.restarts, args.steps, args.lr), args.out
-            )
-        else:
-            from saem_repro.analysis.plotting import save_figure
-
-            runs = pd.concat([pd.read_parquet(f) for f in args.runs], ignore_index=True)
-            drawn = (
-                runs
-                if args.figure_runs is None
-                else pd.concat([pd.read_parquet(f) for f in args.figure_runs], ignore_index=True)
-            )
-            grad = pd.concat([pd.read_csv(f) for f in args.gradient], ignore_index=True)
-            table = summarise(runs, grad)
-            write_csv(table, args.csv)
-            write_text_atomic(args.md, markdown(table, grad))
-            for env in sorted(drawn["env"].unique()):
-                stem = Path(f"{args.figure}_{env}")
-                # The drawn runs (the main grid): the most common iteration count of each m.
-                main = drawn[drawn["env"] == env]
-                its = main.groupby("m")["iterations"].agg(lambda v: v.value_counts().idxmax()).to_dict()
-                save_figure(plot_fsc(main, grad, env, None, its), stem)
+        return _COMMANDS[args.cmd](args)
     except (ValueError, OSError) as exc:
         return _fail(f"fsc_experiment {args.cmd}: error: {exc}")
-    return 0
 
 
 if __name__ == "__main__":
