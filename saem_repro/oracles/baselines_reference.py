@@ -79,34 +79,119 @@ def _draw(p: list[float], u: float) -> int:
     return len(p) - 1
 
 
-def reference_run(
-    model: TabularModel, method: str, *, seed: int, n_episodes: int, delta=None, q0: float = 0.0, **hyper
-):
-    """``(q, visits, aux, env_steps)`` after ``n_episodes`` episodes of ``method``.
+class _Env:
+    """The model's packed tables (the sampler's, read in plain Python): the start draw and
+    one environment step, each consuming its words in the kernels' order."""
 
-    ``hyper`` holds exactly the method's :data:`HYPER_PARAMETERS` (``eps`` or ``tau`` is the
-    behaviour's parameter; REINFORCE's softmax has temperature 1)."""
+    def __init__(self, model: TabularModel, sampler: SaemSampler) -> None:
+        self.me = sampler.model_tables.entries
+        lay = [int(v) for v in sampler.model_tables.layout]
+        self.r01 = sampler.model_tables.rewards.tolist()
+        self.start_at, self.start_w = lay[sk.ML_START], lay[sk.ML_START_W]
+        self.p_off, self.p_w = lay[sk.ML_P], lay[sk.ML_P_W]
+        self.o_off, self.o_w = lay[sk.ML_O], lay[sk.ML_O_W]
+        self.z_off, self.z_w = lay[sk.ML_Z0], lay[sk.ML_Z0_W]
+        # Observation rows s' (O independent of the action) or a*S + s'.
+        self.o_row_a = model.n_states if lay[sk.ML_OBS] == sk.OBS_ACTION else 0
+        self.S, self.pomdp = model.n_states, model.is_pomdp
+
+    def start(self, rng: _Stream) -> tuple[int, int]:
+        """``(s_0, x_0)``: the start state and the first policy input."""
+        s = packed_draw(self.me, self.start_at, self.start_w, rng.word())
+        x = packed_draw(self.me, self.z_off + s * self.z_w, self.z_w, rng.word()) if self.pomdp else s
+        return s, x
+
+    def step(self, rng: _Stream, s: int, a: int) -> tuple[int, float, int]:
+        """``(s', r, x')``: the next state, the scaled reward and the next policy input."""
+        S = self.S
+        s2 = packed_draw(self.me, self.p_off + (a * S + s) * self.p_w, self.p_w, rng.word())
+        r = float(self.r01[(a * S + s) * S + s2])
+        if not self.pomdp:
+            return s2, r, s2
+        x2 = packed_draw(self.me, self.o_off + (a * self.o_row_a + s2) * self.o_w, self.o_w, rng.word())
+        return s2, r, x2
+
+
+def _check_hyper(method: str, hyper: dict) -> tuple[dict, int, float]:
+    """``(h, kind, param)``: the hyper-parameters as floats, the behaviour kind and its
+    parameter (``eps`` or ``tau``; REINFORCE's softmax has temperature 1)."""
     if method not in HYPER_PARAMETERS:
         raise ValueError(f"method: {method!r} is not one of {', '.join(HYPER_PARAMETERS)}")
     if set(hyper) != set(HYPER_PARAMETERS[method]):
         raise ValueError(f"{method}: give exactly {', '.join(HYPER_PARAMETERS[method])}, got {sorted(hyper)}")
     h = {k: float(v) for k, v in hyper.items()}
     kind = _SOFTMAX if method == "mc_softmax" else _EPSILON
-    param = h.get("eps", h.get("tau", 1.0))
+    return h, kind, h.get("eps", h.get("tau", 1.0))
+
+
+def _sarsa_update(Q, E, x, a, r, x2, target, alpha, gamma, lam) -> None:
+    """Sarsa(lambda) with replacing traces: ``delta = r + gamma target - Q[x][a]``,
+    ``E[x] = e_a``, then ``Q += alpha delta E`` and ``E *= gamma lam`` where ``E != 0``."""
+    A = len(Q[0])
+    err = r + gamma * target - Q[x][a]
+    E[x] = [0.0] * A
+    E[x][a] = 1.0
+    for y in range(len(Q)):
+        for v in range(A):
+            if E[y][v] != 0.0:
+                Q[y][v] += alpha * err * E[y][v]
+                E[y][v] *= gamma * lam
+
+
+def _returns(episode: list, T: int, rho: float) -> list[float]:
+    """``G_t = r_t + rho G_{t+1}`` for ``t = T..0`` (zeros for an episode not recorded)."""
+    returns = [0.0] * (T + 1)
+    g = 0.0
+    for t in range(T, -1, -1):
+        g = episode[t][2] + rho * g if episode else 0.0
+        returns[t] = g
+    return returns
+
+
+def _mc_update(Q, N, episode: list, returns: list[float], alpha: float) -> None:
+    """Every-visit MC, backwards: ``Q[x][a] += step (G_t - Q[x][a])``, ``step = 1/N`` for ``alpha = 0``."""
+    for t in range(len(episode) - 1, -1, -1):
+        x_t, a_t, _ = episode[t]
+        N[x_t][a_t] += 1
+        step = 1.0 / N[x_t][a_t] if alpha == 0.0 else alpha
+        Q[x_t][a_t] += step * (returns[t] - Q[x_t][a_t])
+
+
+def _reinforce_update(Q, N, base, episode: list, returns: list[float], h: dict, rho: float) -> None:
+    """REINFORCE with a per-input baseline: ``theta += alpha sum_t rho^t (G_t - b[x_t])
+    grad log pi(a_t | x_t)`` (gradient taken before the baseline moves), then
+    ``b[x_t] += beta (G_t - b[x_t])``."""
+    X, A = len(Q), len(Q[0])
+    grad = [[0.0] * A for _ in range(X)]
+    for t in range(len(episode) - 1, -1, -1):
+        x_t, a_t, _ = episode[t]
+        N[x_t][a_t] += 1
+        p = _behaviour(_SOFTMAX, 1.0, Q[x_t])
+        c = rho**t * (returns[t] - base[x_t])
+        for v in range(A):
+            grad[x_t][v] += c * ((1.0 if v == a_t else 0.0) - p[v])
+    for t in range(len(episode) - 1, -1, -1):
+        base[episode[t][0]] += h["beta"] * (returns[t] - base[episode[t][0]])
+    for y in range(X):
+        for v in range(A):
+            Q[y][v] += h["alpha"] * grad[y][v]
+
+
+def reference_run(
+    model: TabularModel, method: str, *, seed: int, n_episodes: int, delta=None, q0: float = 0.0, **hyper
+):
+    """``(q, visits, aux, env_steps)`` after ``n_episodes`` episodes of ``method``.
+
+    ``hyper`` holds exactly the method's :data:`HYPER_PARAMETERS` (``eps`` or ``tau`` is the
+    behaviour's parameter; REINFORCE's softmax has temperature 1). ``aux`` is REINFORCE's
+    baseline (length ``X``) or the last episode's traces (``X * A``, zero but for Sarsa)."""
+    h, kind, param = _check_hyper(method, hyper)
     sampler = SaemSampler(model, variant="infinite", delta=delta)
-    me = sampler.model_tables.entries
-    lay = [int(v) for v in sampler.model_tables.layout]
-    r01 = sampler.model_tables.rewards.tolist()
-    start, start_w = lay[sk.ML_START], lay[sk.ML_START_W]
-    p_off, p_w = lay[sk.ML_P], lay[sk.ML_P_W]
-    o_off, o_w = lay[sk.ML_O], lay[sk.ML_O_W]
-    z_off, z_w = lay[sk.ML_Z0], lay[sk.ML_Z0_W]
-    # Observation rows s' (O independent of the action) or a*S + s'.
-    o_row_a = model.n_states if lay[sk.ML_OBS] == sk.OBS_ACTION else 0
-    S, A, X = model.n_states, model.n_actions, model.n_policy_inputs
+    env = _Env(model, sampler)
+    A, X = model.n_actions, model.n_policy_inputs
     gamma, d = float(model.discount), float(sampler.delta)
     rho = gamma / d
-    reinforce = method == "reinforce"
+    reinforce, sarsa = method == "reinforce", method == "sarsa_lambda"
     Q = [[0.0 if reinforce else float(q0)] * A for _ in range(X)]
     N = [[0] * A for _ in range(X)]
     base = [0.0] * X
@@ -118,68 +203,35 @@ def reference_run(
         rnd = rng.unit
         T = math.floor(math.log1p(-rnd()) / math.log(d))
         rng.reserve(T)
-        s = packed_draw(me, start, start_w, rng.word())
-        x = packed_draw(me, z_off + s * z_w, z_w, rng.word()) if model.is_pomdp else s
+        s, x = env.start(rng)
         E = [[0.0] * A for _ in range(X)]
-        if method == "sarsa_lambda":
+        if sarsa:
             a = _draw(_behaviour(_EPSILON, param, Q[x]), rnd())
         episode = []
         for t in range(T + 1):
-            if method != "sarsa_lambda":
+            if not sarsa:
                 p = _behaviour(_SOFTMAX if reinforce else kind, 1.0 if reinforce else param, Q[x])
                 a = _draw(p, rnd())
-            s2 = packed_draw(me, p_off + (a * S + s) * p_w, p_w, rng.word())
-            r = float(r01[(a * S + s) * S + s2])
-            x2 = packed_draw(me, o_off + (a * o_row_a + s2) * o_w, o_w, rng.word()) if model.is_pomdp else s2
+            s2, r, x2 = env.step(rng, s, a)
             if method == "qlearning":
                 N[x][a] += 1
                 Q[x][a] += h["alpha"] * (r + gamma * max(Q[x2]) - Q[x][a])
-            elif method == "sarsa_lambda":
+            elif sarsa:
                 N[x][a] += 1
                 p2 = _behaviour(_EPSILON, param, Q[x2])
-                if t < T:
-                    a2 = _draw(p2, rnd())
-                    target = Q[x2][a2]
-                else:
-                    a2 = 0
-                    target = sum(pv * qv for pv, qv in zip(p2, Q[x2]))
-                err = r + gamma * target - Q[x][a]
-                E[x] = [0.0] * A
-                E[x][a] = 1.0
-                for y in range(X):
-                    for v in range(A):
-                        if E[y][v] != 0.0:
-                            Q[y][v] += h["alpha"] * err * E[y][v]
-                            E[y][v] *= gamma * h["lam"]
+                # The last step's target is the expectation under the behaviour (no draw).
+                a2 = _draw(p2, rnd()) if t < T else 0
+                target = Q[x2][a2] if t < T else sum(pv * qv for pv, qv in zip(p2, Q[x2]))
+                _sarsa_update(Q, E, x, a, r, x2, target, h["alpha"], gamma, h["lam"])
                 a = a2
             else:
                 episode.append((x, a, r))
             s, x = s2, x2
         steps += T + 1
-        returns = [0.0] * (T + 1)
-        g = 0.0
-        for t in range(T, -1, -1):
-            g = episode[t][2] + rho * g if episode else 0.0
-            returns[t] = g
+        returns = _returns(episode, T, rho)
         if method in ("mc_egreedy", "mc_softmax"):
-            for t in range(T, -1, -1):
-                x_t, a_t, _ = episode[t]
-                N[x_t][a_t] += 1
-                step = 1.0 / N[x_t][a_t] if h["alpha"] == 0.0 else h["alpha"]
-                Q[x_t][a_t] += step * (returns[t] - Q[x_t][a_t])
+            _mc_update(Q, N, episode, returns, h["alpha"])
         elif reinforce:
-            grad = [[0.0] * A for _ in range(X)]
-            for t in range(T, -1, -1):
-                x_t, a_t, _ = episode[t]
-                N[x_t][a_t] += 1
-                p = _behaviour(_SOFTMAX, 1.0, Q[x_t])
-                c = rho**t * (returns[t] - base[x_t])
-                for v in range(A):
-                    grad[x_t][v] += c * ((1.0 if v == a_t else 0.0) - p[v])
-            for t in range(T, -1, -1):
-                base[episode[t][0]] += h["beta"] * (returns[t] - base[episode[t][0]])
-            for y in range(X):
-                for v in range(A):
-                    Q[y][v] += h["alpha"] * grad[y][v]
+            _reinforce_update(Q, N, base, episode, returns, h, rho)
     aux = np.array(base) if reinforce else np.array(E).reshape(-1)
     return np.array(Q), np.array(N), aux, steps
