@@ -3,7 +3,7 @@
 Sub-commands: ``run`` (one learning run written as a tidy table), ``evaluate`` (the exact
 value of a stored policy), ``hallway-model`` (the generated Hallway POMDP as a ``.pomdp``
 file), ``solve`` (Perseus: bounds on the optimal POMDP value, alpha-vectors, the greedy
-policy simulated), ``warm-jit`` (compile every Numba kernel into the on-disk cache) and
+policy simulated), ``warm-jit`` (compile Numba kernel families into the on-disk cache) and
 ``info`` (the provenance record of this install: versions, git commit, dirty flag).
 
 Every bad input -- an argument, a file, a number out of range, a run too large to finish --
