@@ -64,3 +64,13 @@ def test_imports_run_down_the_layers(path):
         if module.startswith("saem_repro.") and _part(module) != own and LAYERS[_part(module)] >= LAYERS[own]
     ]
     assert not upward, f"{path.name} (layer {LAYERS[own]}) imports upwards: {upward}"
+
+
+@pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_no_production_module_imports_the_oracles(path):
+    """``oracles/`` holds test and benchmark oracles only: production code (exact EM's
+    expected statistic included, in ``evaluation/``) never imports them, whatever its layer."""
+    if path.relative_to(PACKAGE).parts[0] == "oracles":
+        return
+    found = [f"line {line}: {module}" for line, module in _imports(path) if _part(module) == "oracles"]
+    assert not found, f"{path.name} imports a test oracle: {found}"
