@@ -7,7 +7,7 @@
 * :func:`words_floor` -- the RNG floor: the kernels' own xoshiro256** generating ``n``
   64-bit words (per-trajectory streams, as many words per stream as the kernel drew),
   with nothing else done than folding them into one value so the work cannot be dropped.
-* :func:`steps_floor` -- the kernel's own step (:func:`saem_repro.sampling.kernels._step`,
+* :func:`steps_floor` -- the kernel's own step (:func:`saem_repro.sampling.lanes.step_lane`,
   inlined as in the kernel) on its :data:`~saem_repro.sampling.kernels.LANES` lanes for a
   fixed number of steps each, without what the kernel does between steps: no lengths,
   no lane switching, no reverse pass into the statistic. Kernel time minus this is the
@@ -21,8 +21,10 @@ import math
 import numpy as np
 from numba import njit
 
-from saem_repro.sampling.kernels import LANES, _block_lengths, _geometry, _start, _step
+from saem_repro.sampling.kernels import LANES
+from saem_repro.sampling.lanes import lane_geometry, start_lane, step_lane
 from saem_repro.sampling.rng import next_word, stream_state
+from saem_repro.sampling.streams import block_lengths
 
 
 @njit(cache=True)
@@ -107,10 +109,10 @@ STEPS_CHUNK = 1024
 @njit(cache=True, _nrt=False)
 def _steps_loop(me, rw, pe, geo, ratio, n, l0, l1, l2, l3, bufs):
     for _ in range(n):
-        l0 = _step(me, rw, pe, geo, ratio, l0, bufs, False)
-        l1 = _step(me, rw, pe, geo, ratio, l1, bufs, False)
-        l2 = _step(me, rw, pe, geo, ratio, l2, bufs, False)
-        l3 = _step(me, rw, pe, geo, ratio, l3, bufs, False)
+        l0 = step_lane(me, rw, pe, geo, ratio, l0, bufs, False)
+        l1 = step_lane(me, rw, pe, geo, ratio, l1, bufs, False)
+        l2 = step_lane(me, rw, pe, geo, ratio, l2, bufs, False)
+        l3 = step_lane(me, rw, pe, geo, ratio, l3, bufs, False)
     return l0, l1, l2, l3
 
 
@@ -131,13 +133,13 @@ def steps_floor(model, pol, var, key, n):
     cap = STEPS_CHUNK + 1
     xu = np.zeros(LANES * cap, dtype=np.int32)
     wb = np.zeros(LANES * cap)
-    geo = _geometry(model, pol)
-    _, states = _block_lengths(key, 0, LANES, var)
+    geo = lane_geometry(model, pol)
+    _, states = block_lengths(key, 0, LANES, var)
     lanes = []
     for lane in range(LANES):
         base = np.uint64(lane * cap)
         r0, r1, r2, r3 = states[lane, 0], states[lane, 1], states[lane, 2], states[lane, 3]
-        lanes.append(_start(model.entries, pol.entries, geo, lane, base, np.int64(n + 1), r0, r1, r2, r3))
+        lanes.append(start_lane(model.entries, pol.entries, geo, lane, base, np.int64(n + 1), r0, r1, r2, r3))
     l0, l1, l2, l3 = lanes[0], lanes[1], lanes[2], lanes[3]
     me, rw, pe, ratio = model.entries, model.rewards, pol.entries, var.ratio
     done = 0

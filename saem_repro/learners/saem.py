@@ -399,7 +399,7 @@ def _iterate(sampler, value_of, run, q, policy, keep_policies, progress):
                 sampler.model_tables,
                 sampler.variant_params,
                 sampler.obs_kind,
-                sampler._obs,
+                sampler.joint_observations,
                 sampler.action_shift,
                 np.uint64(seed),
                 k,

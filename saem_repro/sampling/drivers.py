@@ -18,14 +18,8 @@ from numba import njit, prange, types
 from numba.extending import overload
 
 from saem_repro.sampling import fsc_kernels
-from saem_repro.sampling.kernels import (
-    ML_ACTIONS,
-    FscTables,
-    _acc_size,
-    _n_blocks,
-    _reduce,
-    _statistic_block,
-)
+from saem_repro.sampling.bundles import ML_ACTIONS, FscTables
+from saem_repro.sampling.kernels import _acc_size, _n_blocks, _reduce, _statistic_block
 
 
 def _is_controller(pol) -> bool:

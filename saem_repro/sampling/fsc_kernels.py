@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from saem_repro.sampling.kernels import (
+from saem_repro.sampling.bundles import (
     LANES,
     OBS_JOINT,
     OBS_NONE,
@@ -55,19 +55,11 @@ from saem_repro.sampling.kernels import (
     PL_SIZE,
     POLICY_FSC,
     FscTables,
-    _draw,
-    _geometry,
-    _joint_csr,
-    _n_blocks,
-    block_plan,
-    block_range,
-    dense_rows_csr,
-    finish_events,
-    make_lanes,
-    narrow_width,
-    pack_table,
 )
+from saem_repro.sampling.kernels import _n_blocks, block_range
+from saem_repro.sampling.lanes import block_plan, finish_events, lane_geometry, make_lanes
 from saem_repro.sampling.rng import next_word
+from saem_repro.sampling.tables import _joint_csr, dense_rows_csr, draw_packed, narrow_width, pack_table
 
 _U1 = np.uint64(1)
 
@@ -129,11 +121,11 @@ def fsc_policy_tables(action, node, initial, obs_kind, obs, shift):
 
 @njit(cache=True, _nrt=False)
 def _fsc_geometry(model, pol):
-    """The memoryless kernel's scalars (:func:`saem_repro.sampling.kernels._geometry`,
+    """The memoryless kernel's scalars (:func:`saem_repro.sampling.lanes.lane_geometry`,
     fields 0-14) followed by the controller's: node-transition rows and width (15, 16),
     initial-node rows and width (17, 18), ``N`` (19) and the number of observations (20)."""
     pl = pol.layout
-    return _geometry(model, pol) + (
+    return lane_geometry(model, pol) + (
         pl[PL_ETA],
         pl[PL_ETA_W],
         pl[PL_IOTA],
@@ -148,7 +140,7 @@ def _fsc_step(me, rw, pe, geo, ratio, lane, bufs, checked):
     """One env step of a lane ``(j, t, T, s, x, a, n, first, bpow, base, rng)``; step
     ``t`` records ``((n_t O + o_t) << shift) | u_t``, ``b(t) r_t`` and, for ``t + 1``, the
     node event ``(n_t O + o_{t+1}) N + n_{t+1}``. ``checked`` as in
-    :func:`saem_repro.sampling.kernels._step`."""
+    :func:`saem_repro.sampling.lanes.step_lane`."""
     j, t, T, s, x, a, n, first, bpow, base, r0, r1, r2, r3 = lane
     if checked and t > T:
         return lane
@@ -156,7 +148,7 @@ def _fsc_step(me, rw, pe, geo, ratio, lane, bufs, checked):
     n_states = geo[0]
     w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
     row = a * n_states + s
-    s2 = _draw(me, geo[4] + row * geo[5], geo[5], w)
+    s2 = draw_packed(me, geo[4] + row * geo[5], geo[5], w)
     pos = base + np.uint64(t)
     n_obs = geo[20]
     pi_buf[pos] = np.int32(((n * n_obs + x) << geo[10]) | a)
@@ -166,7 +158,7 @@ def _fsc_step(me, rw, pe, geo, ratio, lane, bufs, checked):
         n_nodes = geo[19]
         w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
         if n_nodes == 1 and obs_kind == OBS_JOINT:
-            xa = _draw(pe, geo[13] + s2 * geo[14], geo[14], w)
+            xa = draw_packed(pe, geo[13] + s2 * geo[14], geo[14], w)
             x = xa >> geo[10]
             a = xa & ((_U1 << geo[10]) - _U1)
             eta_buf[pos + _U1] = np.int32(x)
@@ -175,14 +167,14 @@ def _fsc_step(me, rw, pe, geo, ratio, lane, bufs, checked):
                 x = s2
             else:
                 orow = s2 if obs_kind == OBS_JOINT else a * n_states + s2
-                x = _draw(me, geo[6] + orow * geo[7], geo[7], w)
+                x = draw_packed(me, geo[6] + orow * geo[7], geo[7], w)
                 w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
             prev = n
             if n_nodes > 1:
-                n = _draw(pe, geo[15] + (prev * n_obs + x) * geo[16], geo[16], w)
+                n = draw_packed(pe, geo[15] + (prev * n_obs + x) * geo[16], geo[16], w)
                 w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
             eta_buf[pos + _U1] = np.int32((prev * n_obs + x) * n_nodes + n)
-            a = _draw(pe, geo[11] + (n * n_obs + x) * geo[12], geo[12], w)
+            a = draw_packed(pe, geo[11] + (n * n_obs + x) * geo[12], geo[12], w)
     return (j, t + 1, T, s2, x, a, n, first, bpow * ratio, base, r0, r1, r2, r3)
 
 
@@ -190,17 +182,17 @@ def _fsc_step(me, rw, pe, geo, ratio, lane, bufs, checked):
 def _fsc_start(me, pe, geo, j, base, T, r0, r1, r2, r3):
     """A lane at step 0: ``x_0``, ``o_0`` (POMDP), ``n_0`` (``N > 1``), ``u_0``."""
     w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
-    s = _draw(me, geo[2], geo[3], w)
+    s = draw_packed(me, geo[2], geo[3], w)
     x = s
     if geo[1] != OBS_NONE:
         w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
-        x = _draw(me, geo[8] + s * geo[9], geo[9], w)
+        x = draw_packed(me, geo[8] + s * geo[9], geo[9], w)
     n = np.uint64(0)
     if geo[19] > 1:
         w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
-        n = _draw(pe, geo[17] + x * geo[18], geo[18], w)
+        n = draw_packed(pe, geo[17] + x * geo[18], geo[18], w)
     w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
-    a = _draw(pe, geo[11] + (n * geo[20] + x) * geo[12], geo[12], w)
+    a = draw_packed(pe, geo[11] + (n * geo[20] + x) * geo[12], geo[12], w)
     first = x * geo[19] + n
     return (j, np.int64(0), T, s, x, a, n, first, 1.0, base, r0, r1, r2, r3)
 
@@ -246,7 +238,7 @@ def _fsc_service(
     return lane, nxt + 1
 
 
-#: The shared lock-step loop (:func:`saem_repro.sampling.kernels.make_lanes`).
+#: The shared lock-step loop (:func:`saem_repro.sampling.lanes.make_lanes`).
 _fsc_lanes = make_lanes(_fsc_step, _fsc_service, _fsc_idle)
 
 

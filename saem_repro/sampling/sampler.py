@@ -235,6 +235,14 @@ class SaemSampler:
         )
 
     # ----------------------------------------------------------------------------------
+    @property
+    def joint_observations(self) -> np.ndarray:
+        """``O[0]`` (shape ``(S, n_obs)``, C-contiguous, writable) from which the policy
+        tables' joint (observation, action) rows of an :data:`~saem_repro.sampling.kernels.OBS_JOINT`
+        model are built; a ``(1, 1)`` placeholder for the other observation kinds. The
+        ``obs`` argument of :func:`~saem_repro.sampling.kernels.policy_tables`."""
+        return self._obs
+
     def check_policy(self, policy) -> np.ndarray:
         """The validated policy (:func:`saem_repro.policies.tabular.check_memoryless_policy`)
         as a C-contiguous float64 array of shape ``(n_inputs, n_actions)``."""

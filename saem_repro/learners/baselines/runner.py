@@ -149,6 +149,8 @@ class _Learning:
         self.visits = np.zeros(X * A, dtype=np.int64)
         self.aux = np.zeros(X if meth.code == kernels.REINFORCE else X * A)
         self.key = np.uint64(iteration_key(seed, 0))
+        #: The method's episode kernel (one per method, :data:`kernels.EPISODE_KERNELS`).
+        self.kernel = kernels.EPISODE_KERNELS[meth.code]
         self.episode, self.steps, self.learn = 0, 0, 0.0
 
     def advance(self, episode_limit: int, step_limit: int) -> None:
@@ -156,8 +158,8 @@ class _Learning:
         model, sampler = self.model, self.sampler
         gamma, d = float(model.discount), float(sampler.delta)
         t0 = time.perf_counter()
-        self.episode, self.steps = kernels.run_episodes(
-            self.meth.code, self.hp, self.key, self.episode, episode_limit, self.steps, step_limit,
+        self.episode, self.steps = self.kernel(
+            self.hp, self.key, self.episode, episode_limit, self.steps, step_limit,
             math.log(d), gamma / d, gamma, sampler.model_tables, self.q, self.visits, self.aux,
         )  # fmt: skip
         self.learn += time.perf_counter() - t0
