@@ -113,6 +113,91 @@ def _positive_int(name: str, value) -> int:
     return check_int(name, value, low=1)
 
 
+def _length_parameters(variant: str, gamma: float, delta, horizon) -> tuple[float, int | None]:
+    """The validated ``(delta, horizon)`` of a variant (:class:`SaemSampler`): ``delta``
+    defaults to ``gamma`` and must satisfy ``gamma <= delta < 1`` for ``"infinite"``, is
+    ``gamma`` for the others; ``horizon`` is required for ``"finite"`` only."""
+    if delta is not None:
+        delta = check_real("delta", delta)
+    if variant == "infinite":
+        if delta is None:
+            delta = gamma
+        if not gamma <= delta < 1.0:
+            raise ValueError(
+                f"delta: {delta!r} must satisfy gamma <= delta < 1 (gamma = {gamma!r}); "
+                "delta == gamma is the limit b(t) == 1"
+            )
+    else:
+        if delta is not None and delta != gamma:
+            raise ValueError(
+                f"delta: variant {variant!r} does not use delta (its length prior is fixed), "
+                f"got {delta!r}; leave it None"
+            )
+        delta = gamma
+    if variant == "finite":
+        if horizon is None:
+            raise ValueError("horizon: variant 'finite' requires a horizon H > 0")
+        horizon = _positive_int("horizon", horizon)
+    elif horizon is not None:
+        raise ValueError(
+            f"horizon: only variant 'finite' uses a horizon, got {horizon!r} for variant {variant!r}"
+        )
+    return delta, horizon
+
+
+def _observation_kind(model: TabularModel, action_shift: int) -> int:
+    """The kernels' observation kind of ``model``: ``OBS_NONE`` (MDP), ``OBS_JOINT`` (``O``
+    independent of the action and every joint outcome ``(o << shift) | u`` fits a packed
+    column) or ``OBS_ACTION``."""
+    if not model.is_pomdp:
+        obs_kind = kernels.OBS_NONE
+    elif np.array_equal(model.O, np.broadcast_to(model.O[:1], model.O.shape)):
+        obs_kind = kernels.OBS_JOINT
+    else:
+        obs_kind = kernels.OBS_ACTION
+    if obs_kind == kernels.OBS_JOINT and model.n_observations << action_shift > kernels.MAX_OUTCOMES:
+        # The joint (observation, action) outcome would not fit a packed column.
+        obs_kind = kernels.OBS_ACTION
+    return obs_kind
+
+
+def _model_tables(model: TabularModel, obs_kind: int) -> kernels.ModelTables:
+    """The kernels' :class:`~saem_repro.sampling.kernels.ModelTables` of ``model``: its
+    packed alias tables (start, ``P``, ``O`` by ``obs_kind``, ``Z0``) in one array, the
+    scaled rewards and the layout."""
+    S, A = model.n_states, model.n_actions
+    tables = {"start": model.start[None, :], "P": model.P.reshape(A * S, S)}
+    if obs_kind == kernels.OBS_ACTION:
+        tables["O"] = model.O.reshape(A * S, model.n_observations)
+    elif obs_kind == kernels.OBS_JOINT:
+        tables["O"] = model.O[0]  # for controllers that draw o' on its own
+    if model.is_pomdp:
+        tables["Z0"] = model.initial_observation
+    packed = {name: _alias_table(name, rows) for name, rows in tables.items()}
+    layout = np.zeros(kernels.ML_SIZE, dtype=np.uint64)
+    layout[kernels.ML_STATES] = S
+    layout[kernels.ML_ACTIONS] = A
+    layout[kernels.ML_OBS] = obs_kind
+    slots = {"start": kernels.ML_START, "P": kernels.ML_P, "O": kernels.ML_O, "Z0": kernels.ML_Z0}
+    offset = 0
+    blocks = []
+    for name, table in packed.items():
+        # Overflow markers hold positions inside one table: shift them with the table.
+        entries = table.entries.copy()
+        marked = entries >= np.uint64(0xFFFFFFFF00000000)
+        entries[marked] += np.uint64(offset)
+        blocks.append(entries)
+        layout[slots[name]] = offset
+        layout[slots[name] + 1] = table.width
+        offset += entries.size
+    for name in ("O", "Z0"):
+        if name not in packed:
+            layout[slots[name] + 1] = 1  # never read
+    return kernels.ModelTables(
+        np.concatenate(blocks), np.ascontiguousarray(model.scaled_rewards().reshape(-1)), layout
+    )
+
+
 class SaemSampler:
     """Sampler of the SAEM statistic for one model and variant (see module docstring).
 
@@ -139,31 +224,7 @@ class SaemSampler:
         gamma = float(model.discount)
         if variant != "finite":
             require_discounted(model, f"SAEM variant {variant!r}")
-        if delta is not None:
-            delta = check_real("delta", delta)
-        if variant == "infinite":
-            if delta is None:
-                delta = gamma
-            if not gamma <= delta < 1.0:
-                raise ValueError(
-                    f"delta: {delta!r} must satisfy gamma <= delta < 1 (gamma = {gamma!r}); "
-                    "delta == gamma is the limit b(t) == 1"
-                )
-        else:
-            if delta is not None and delta != gamma:
-                raise ValueError(
-                    f"delta: variant {variant!r} does not use delta (its length prior is fixed), "
-                    f"got {delta!r}; leave it None"
-                )
-            delta = gamma
-        if variant == "finite":
-            if horizon is None:
-                raise ValueError("horizon: variant 'finite' requires a horizon H > 0")
-            horizon = _positive_int("horizon", horizon)
-        elif horizon is not None:
-            raise ValueError(
-                f"horizon: only variant 'finite' uses a horizon, got {horizon!r} for variant {variant!r}"
-            )
+        delta, horizon = _length_parameters(variant, gamma, delta, horizon)
 
         self.model = model
         self.variant = variant
@@ -176,56 +237,16 @@ class SaemSampler:
         self._ratio = gamma / delta if variant == "infinite" else 1.0
         self._horizon = horizon if horizon is not None else 0
 
-        S, A = model.n_states, model.n_actions
+        A = model.n_actions
         self.n_inputs = model.n_policy_inputs
         self.n_actions = A
         self.variant_params = kernels.VariantParams(self._code, self._log_length, self._ratio, self._horizon)
         # sample_trajectories returns raw rewards: the same streams with b(t) == 1.
         self._raw_params = self.variant_params._replace(ratio=1.0)
-        if not model.is_pomdp:
-            self.obs_kind = kernels.OBS_NONE
-        elif np.array_equal(model.O, np.broadcast_to(model.O[:1], model.O.shape)):
-            self.obs_kind = kernels.OBS_JOINT
-        else:
-            self.obs_kind = kernels.OBS_ACTION
         #: Bits of the action in a recorded pair ``(x << shift) | u``.
         self.action_shift = max(1, (A - 1).bit_length())
-        if (
-            self.obs_kind == kernels.OBS_JOINT
-            and model.n_observations << self.action_shift > kernels.MAX_OUTCOMES
-        ):
-            # The joint (observation, action) outcome would not fit a packed column.
-            self.obs_kind = kernels.OBS_ACTION
-        tables = {"start": model.start[None, :], "P": model.P.reshape(A * S, S)}
-        if self.obs_kind == kernels.OBS_ACTION:
-            tables["O"] = model.O.reshape(A * S, model.n_observations)
-        elif self.obs_kind == kernels.OBS_JOINT:
-            tables["O"] = model.O[0]  # for controllers that draw o' on its own
-        if model.is_pomdp:
-            tables["Z0"] = model.initial_observation
-        packed = {name: _alias_table(name, rows) for name, rows in tables.items()}
-        layout = np.zeros(kernels.ML_SIZE, dtype=np.uint64)
-        layout[kernels.ML_STATES] = S
-        layout[kernels.ML_ACTIONS] = A
-        layout[kernels.ML_OBS] = self.obs_kind
-        slots = {"start": kernels.ML_START, "P": kernels.ML_P, "O": kernels.ML_O, "Z0": kernels.ML_Z0}
-        offset = 0
-        blocks = []
-        for name, table in packed.items():
-            # Overflow markers hold positions inside one table: shift them with the table.
-            entries = table.entries.copy()
-            marked = entries >= np.uint64(0xFFFFFFFF00000000)
-            entries[marked] += np.uint64(offset)
-            blocks.append(entries)
-            layout[slots[name]] = offset
-            layout[slots[name] + 1] = table.width
-            offset += entries.size
-        for name in ("O", "Z0"):
-            if name not in packed:
-                layout[slots[name] + 1] = 1  # never read
-        self.model_tables = kernels.ModelTables(
-            np.concatenate(blocks), np.ascontiguousarray(model.scaled_rewards().reshape(-1)), layout
-        )
+        self.obs_kind = _observation_kind(model, self.action_shift)
+        self.model_tables = _model_tables(model, self.obs_kind)
         # O[0] for the joint (observation, action) rows of the policy tables.
         # Always a fresh writable array: a read-only one (models freeze theirs) would make
         # Numba compile a second specialisation of every kernel that takes it, and cached
