@@ -16,7 +16,9 @@ Every kernel (and the drivers of :mod:`saem_repro.sampling.drivers`) takes the s
 
 * :class:`ModelTables` -- the model's packed alias tables (start, transitions ``P``,
   observations ``O``, first observation ``Z0``), its rewards and a ``layout`` vector of
-  offsets/widths (``ML_*`` indices). Built once per sampler by :func:`model_tables`.
+  offsets/widths (``ML_*`` indices), the tables packed as
+  :mod:`saem_repro.sampling.tables` describes. Built once per sampler
+  (:attr:`saem_repro.sampling.sampler.SaemSampler.model_tables`).
 * :class:`PolicyTables` -- the policy's packed tables and their ``layout`` (``PL_*``).
   Built for every call by :func:`policy_tables` (jitted, so the compiled SAEM loop of
   :mod:`saem_repro.learners.saem` rebuilds it without Python).

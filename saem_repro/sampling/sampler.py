@@ -76,7 +76,7 @@ def iteration_key(seed: int, iteration: int) -> int:
 
 
 class PackedTable(NamedTuple):
-    """One packed alias table (:mod:`saem_repro.sampling.kernels`, "Packed alias tables"):
+    """One packed alias table (:mod:`saem_repro.sampling.tables`, "Packed alias tables"):
     ``entries`` (uint64 words, narrow rows of ``width`` columns then the overflow area)."""
 
     entries: np.ndarray
