@@ -141,6 +141,9 @@ def draw_action(p, n_actions, u):
 # --------------------------------------------------------------------------------------
 # Sampling helpers shared by the four kernels
 # --------------------------------------------------------------------------------------
+# The per-step helpers allocate nothing and are compiled without reference counting
+# (``_nrt=False``): with it, every array they are passed cost atomic updates per step
+# (the kernels ran 15-60 % slower, also with the helpers inlined).
 @njit(cache=True)
 def episode_geometry(model):
     """The model's scalars an episode needs: ``(S, A, is_pomdp, o_row_a, start_off,
@@ -155,7 +158,7 @@ def episode_geometry(model):
     )  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def episode_length(key, i, log_delta):
     """``(T, rng)``: episode ``i``'s length ``T = floor(log(1 - u) / log delta)`` from the
     first word of its stream, and the stream's state after it."""
@@ -164,7 +167,7 @@ def episode_length(key, i, log_delta):
     return np.int64(math.floor(math.log1p(-to_unit(w)) / log_delta)), (s0, s1, s2, s3)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def episode_start(me, geo, rng):
     """``(x_0, input_0, rng)``: the start state and, for a POMDP, ``o_0 ~ Z0[x_0]``."""
     s0, s1, s2, s3 = rng
@@ -178,7 +181,7 @@ def episode_start(me, geo, rng):
     return s, x, (s0, s1, s2, s3)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def env_step(me, r01, geo, s, a, rng):
     """``(s', x', r, rng)``: ``s' ~ P[a, s]``, the scaled reward ``r01[a, s, s']`` and the
     next policy input (``s'``, or for a POMDP ``o' ~ O`` at row ``a o_row_a + s'``)."""
@@ -196,7 +199,7 @@ def env_step(me, r01, geo, s, a, rng):
     return s_next, x_next, r, (s0, s1, s2, s3)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def next_action(p, n_actions, rng):
     """``(u, rng)``: an action drawn from the behaviour row ``p`` with one word."""
     s0, s1, s2, s3 = rng
@@ -321,7 +324,7 @@ def run_qlearning(
     return i, steps_done
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _replace_trace(aux, traced, trace_action, n_traced, x, a, n_actions):
     """Replacing trace at ``(x, a)``: ``e(x, .) = 0, e(x, a) = 1``; returns ``n_traced``.
 
@@ -340,7 +343,7 @@ def _replace_trace(aux, traced, trace_action, n_traced, x, a, n_actions):
     return n_traced
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _apply_traces(q, aux, traced, trace_action, n_traced, n_actions, alpha, d, decay):
     """``Q += alpha d e``, then ``e *= gamma lam`` (``decay``), over the traced entries."""
     for k in range(n_traced):
@@ -350,7 +353,7 @@ def _apply_traces(q, aux, traced, trace_action, n_traced, n_actions, alpha, d, d
             aux[j] *= decay
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _sarsa_target(q, p_next, x_next, n_actions, t, T, rng):
     """``(Q(x', u'), u', rng)`` with ``u'`` drawn from the behaviour row ``p_next`` before
     the last step; at the truncation ``t == T`` no ``u'`` is drawn and the target is the
