@@ -83,13 +83,6 @@ ROOT = PACKAGE.parent
 #: Code outside the package that uses it: it may import only public names.
 CLIENTS = sorted([*(ROOT / "benchmarks").rglob("*.py"), *(ROOT / "workflow" / "scripts").rglob("*.py")])
 
-#: Private imports across parts that changes under way are removing: ``(file, name)``,
-#: each an exact violation. Empty it as they land (a fixed entry fails the test below).
-KNOWN_PRIVATE_IMPORTS = {
-    ("saem_repro/cli.py", "saem_repro.errors._short"),
-    ("saem_repro/policies/fsc.py", "saem_repro.models._arrays"),
-}
-
 
 def _is_private(dotted: str) -> bool:
     """Does a ``saem_repro.*`` name have a component with a leading underscore (dunders
@@ -148,11 +141,7 @@ def _private_uses(path: Path, own: str | None) -> list[tuple[int, str]]:
 def _violations(path: Path) -> list[tuple[int, str]]:
     rel = path.relative_to(ROOT)
     own = rel.parts[1].removesuffix(".py") if rel.parts[0] == "saem_repro" else None
-    return [
-        (line, name)
-        for line, name in _private_uses(path, own)
-        if (str(rel), name) not in KNOWN_PRIVATE_IMPORTS
-    ]
+    return _private_uses(path, own)
 
 
 @pytest.mark.parametrize("path", MODULES + CLIENTS, ids=lambda p: str(p.relative_to(ROOT)))
@@ -161,17 +150,6 @@ def test_no_private_name_crosses_parts(path):
     another part, the benchmarks and the workflow's scripts use only public ones."""
     bad = [f"line {line}: {name}" for line, name in _violations(path)]
     assert not bad, f"{path.relative_to(ROOT)} uses private names of another part: {bad}"
-
-
-def test_known_private_imports_are_still_there():
-    """Every allow-listed entry is a current violation (remove an entry once fixed)."""
-    current = set()
-    for path in MODULES + CLIENTS:
-        rel = path.relative_to(ROOT)
-        own = rel.parts[1].removesuffix(".py") if rel.parts[0] == "saem_repro" else None
-        current |= {(str(rel), name) for _, name in _private_uses(path, own)}
-    stale = KNOWN_PRIVATE_IMPORTS - current
-    assert not stale, f"fixed, remove from KNOWN_PRIVATE_IMPORTS: {sorted(stale)}"
 
 
 def test_the_private_name_rule_sees_violations(tmp_path):

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from saem_repro.errors import DiscountError, ModelError
-from saem_repro.models._arrays import axis_length, reject_first
+from saem_repro.models.arrays import axis_length, reject_first
 
 __all__ = ["TabularModel", "ModelError", "ROW_SUM_ATOL", "MAX_ABS_REWARD", "check_rewards"]
 

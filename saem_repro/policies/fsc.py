@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from saem_repro.errors import PolicyError
-from saem_repro.models._arrays import axis_length, reject_first
+from saem_repro.models.arrays import axis_length, reject_first
 
 __all__ = ["FiniteStateController", "ControllerError", "ROW_ATOL"]
 
