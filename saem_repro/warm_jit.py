@@ -79,7 +79,7 @@ class _Report:
 # --------------------------------------------------------------------------------------
 def _warm_saem(report: _Report) -> None:
     """The memoryless SAEM kernels on the chain and Hallway (module docstring of :func:`warm_jit`)."""
-    from saem_repro.evaluation import exact as evaluation
+    from saem_repro.evaluation import memoryless_value as evaluation
     from saem_repro.learners.saem import run_saem
     from saem_repro.models.registry import EXPERIMENTS
 

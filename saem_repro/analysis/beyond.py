@@ -29,8 +29,9 @@ import numpy as np
 import pandas as pd
 from numba import njit
 
-from saem_repro.evaluation.exact import make_value_function, mdp_policy_q
 from saem_repro.evaluation.expected_statistic import expected_statistic
+from saem_repro.evaluation.mdp_value import mdp_policy_q
+from saem_repro.evaluation.memoryless_value import make_value_function
 from saem_repro.learners import saem as saem_mod
 from saem_repro.learners.baselines import METHODS, log_checkpoints, run_baseline
 from saem_repro.models.tabular import TabularModel
@@ -104,7 +105,7 @@ def saem_curve(
     iterates read at ``objective_steps``, NaN elsewhere). ``wall_time_s`` is the run's
     learning time, on its last row only (NaN before).
     """
-    from saem_repro.evaluation.exact import FiniteHorizonEvaluator
+    from saem_repro.evaluation.finite_horizon import FiniteHorizonEvaluator
     from saem_repro.models.registry import default_delta
 
     m, budget = int(m), int(budget)

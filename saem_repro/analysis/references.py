@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from saem_repro.evaluation.exact import policy_value
+from saem_repro.evaluation.memoryless_value import policy_value
 from saem_repro.models.tabular import TabularModel
 from saem_repro.planners.mdp import optimal_mdp
 from saem_repro.planners.memoryless import best_deterministic_memoryless, best_stochastic_memoryless

@@ -27,11 +27,9 @@ import numpy as np
 import pandas as pd
 
 from saem_repro.errors import ArgumentError, check_int, check_real
-from saem_repro.evaluation.exact import (
-    expected_reward_table,
-    expected_rewards,
-    policy_value,
-)
+from saem_repro.evaluation.finite_horizon import expected_rewards
+from saem_repro.evaluation.mdp_value import expected_reward_table
+from saem_repro.evaluation.memoryless_value import policy_value
 from saem_repro.io import atomic_path, write_text_atomic
 from saem_repro.models.tabular import TabularModel
 from saem_repro.policies.tabular import check_memoryless_policy

@@ -26,7 +26,7 @@ def add_evaluate_parser(sub) -> None:
 
 def evaluate(args: argparse.Namespace) -> None:
     """``saem-repro evaluate``: print the exact value (eq. 1) of the policy in ``--policy``."""
-    from saem_repro.evaluation.exact import policy_value
+    from saem_repro.evaluation.memoryless_value import policy_value
     from saem_repro.io import read_policy_csv
 
     model = load_env_option(str(args.env))

@@ -42,7 +42,8 @@ import numpy as np
 import scipy.sparse
 import scipy.sparse.linalg
 
-from saem_repro.evaluation.exact import _action_independent_O, expected_reward_table
+from saem_repro.evaluation.mdp_value import expected_reward_table
+from saem_repro.evaluation.memoryless_value import _action_independent_O
 from saem_repro.models.tabular import TabularModel
 from saem_repro.policies.fsc import ControllerError, FiniteStateController
 

@@ -65,8 +65,9 @@ import numpy as np
 import pandas as pd
 
 from saem_repro.errors import check_int, check_real
-from saem_repro.evaluation.exact import FiniteHorizonEvaluator, make_value_function
+from saem_repro.evaluation.finite_horizon import FiniteHorizonEvaluator
 from saem_repro.evaluation.fsc import FscEvaluator
+from saem_repro.evaluation.memoryless_value import make_value_function
 from saem_repro.learners.base import FunctionLearner, LearningResult
 from saem_repro.learners.saem import (
     DEFAULT_SCHEDULE,

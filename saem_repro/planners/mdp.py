@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from saem_repro.errors import ArgumentError
-from saem_repro.evaluation.exact import expected_reward_table, mdp_solve
+from saem_repro.evaluation.mdp_value import expected_reward_table, mdp_solve
 from saem_repro.models.tabular import TabularModel, require_discounted
 
 __all__ = ["optimal_mdp"]

@@ -45,7 +45,8 @@ import scipy.linalg
 import scipy.optimize
 
 from saem_repro.errors import check_int
-from saem_repro.evaluation.exact import MemorylessEvaluator, expected_reward_table
+from saem_repro.evaluation.mdp_value import expected_reward_table
+from saem_repro.evaluation.memoryless_value import MemorylessEvaluator
 from saem_repro.models.tabular import TabularModel
 from saem_repro.policies.tabular import check_memoryless_policy
 

@@ -39,7 +39,7 @@ import numpy as np
 import pandas as pd
 
 from saem_repro.errors import check_int, check_real
-from saem_repro.evaluation.exact import make_value_function
+from saem_repro.evaluation.memoryless_value import make_value_function
 from saem_repro.learners.baselines import kernels
 from saem_repro.learners.saem import prepend_columns
 from saem_repro.models.tabular import TabularModel
