@@ -17,6 +17,43 @@ from saem_repro.policies.tabular import check_policy
 __all__ = ["SparseMemorylessEvaluator"]
 
 
+def _observation_rows(O, A: int, S: int) -> tuple[np.ndarray, np.ndarray]:
+    """``kappa(u, s)``: which of the distinct observation rows at ``s`` action ``u`` has.
+
+    Actions whose rows ``O[u][s, :]`` are equal share the unknown ``X(s, k)``; ``k`` counts
+    the distinct rows at ``s`` in the order of their first action.
+
+    Parameters
+    ----------
+    O : sequence of A CSR matrices (S, N)
+        ``O[u][s', o]``.
+    A, S : int
+        Actions and states.
+
+    Returns
+    -------
+    group : numpy.ndarray, shape (A, S)
+        ``kappa(u, s)``.
+    first : numpy.ndarray, shape (A, S)
+        The representative action of ``(u, s)``: the first ``u' <= u`` with the same row.
+    """
+    # kappa(u, s): the first action u' <= u whose observation row at s equals O[u][s].
+    group = np.zeros((A, S), dtype=np.int64)
+    first = np.zeros((A, S), dtype=np.int64)  # representative action of (u, s)
+    n_rows = np.ones(S, dtype=np.int64)
+    for u in range(1, A):
+        found = np.zeros(S, dtype=bool)
+        for u2 in range(u):
+            same = ~found & (first[u2] == u2) & (np.diff((O[u] != O[u2]).tocsr().indptr) == 0)
+            group[u, same] = group[u2, same]
+            first[u, same] = u2
+            found |= same
+        group[u, ~found] = n_rows[~found]
+        first[u, ~found] = u
+        n_rows[~found] += 1
+    return group, first
+
+
 class SparseMemorylessEvaluator:
     """:class:`MemorylessEvaluator`'s value on ``scipy.sparse`` arrays, with the smallest
     exact system.
@@ -74,21 +111,40 @@ class SparseMemorylessEvaluator:
             self.n_inputs = O[0].shape[1]
             self._Z0 = sum(O[1:], O[0]) / A  # the first observation: O averaged over actions
             self._O_flat = scipy.sparse.vstack(O, format="csr")  # rows (u, s)
-            # kappa(u, s): the first action u' <= u whose observation row at s equals O[u][s].
-            group = np.zeros((A, S), dtype=np.int64)
-            first = np.zeros((A, S), dtype=np.int64)  # representative action of (u, s)
-            n_rows = np.ones(S, dtype=np.int64)
-            for u in range(1, A):
-                found = np.zeros(S, dtype=bool)
-                for u2 in range(u):
-                    same = ~found & (first[u2] == u2) & (np.diff((O[u] != O[u2]).tocsr().indptr) == 0)
-                    group[u, same] = group[u2, same]
-                    first[u, same] = u2
-                    found |= same
-                group[u, ~found] = n_rows[~found]
-                first[u, ~found] = u
-                n_rows[~found] += 1
-            rep = first
+            group, rep = _observation_rows(O, A, S)
+        n_rows, base = self._number_unknowns(group, rep)
+        n = self.n_unknowns
+        # K has sum_s #rows(s) * sum_u nnz(P[u][s, :]) entries.
+        nnz = int(n_rows @ sum(np.diff(p.indptr) for p in self._P))
+        if solver == "auto":
+            # Fill is estimated on the state graph: the unknowns of a state are numbered together.
+            solver = choose_solver(n, nnz, sum(abs(p) for p in self._P), lift=n / S, small_dense=False)
+        self.solver = solver
+        if solver == "iterative":
+            self._prepare_operator()
+        else:
+            self._prepare_matrix(n_rows, base)
+
+    def _number_unknowns(self, group: np.ndarray, rep: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """Number the unknowns ``X(s, k)`` state by state.
+
+        Sets ``_col[u, s]`` (A, S), the unknown of ``X(u, s)``; ``_j_state`` and ``_j_rep``
+        (n,), the state of unknown ``j = (s, k)`` and the row of ``M`` (or ``pi``) that
+        weights it; and ``n_unknowns = n = sum_s #rows(s)``.
+
+        Parameters
+        ----------
+        group : numpy.ndarray, shape (A, S)
+            ``kappa(u, s)``, the index of ``O[u][s, :]`` among the distinct rows at ``s``.
+        rep : numpy.ndarray, shape (A, S), or None
+            The representative action of ``(u, s)``; ``None`` for an MDP.
+
+        Returns
+        -------
+        n_rows, base : numpy.ndarray, shape (S,)
+            ``#rows(s)`` and the index of the first unknown of ``s``.
+        """
+        A, S = self.n_actions, self.n_states
         n_rows = group.max(axis=0) + 1
         base = np.concatenate(([0], np.cumsum(n_rows)[:-1]))
         self._col = base[None, :] + group  # unknown index of X(u, s), shape (A, S)
@@ -104,29 +160,44 @@ class SparseMemorylessEvaluator:
                 j_rep[self._col[u, own]] = u * S + np.flatnonzero(own)  # weights M[(u, s), u']
         self._j_state, self._j_rep = j_state, j_rep
         self.n_unknowns = n
-        # K has sum_s #rows(s) * sum_u nnz(P[u][s, :]) entries.
-        nnz = int(n_rows @ sum(np.diff(p.indptr) for p in self._P))
-        if solver == "auto":
-            # Fill is estimated on the state graph: the unknowns of a state are numbered together.
-            solver = choose_solver(n, nnz, sum(abs(p) for p in self._P), lift=n / S, small_dense=False)
-        self.solver = solver
-        if solver == "iterative":
-            # Matrix-free: (K x)_j = sum_u' w[j, u'] (P[u'] x[col[u']])[state(j)], O(A nnz(P) + A n).
-            self._pdiag = np.stack([p.diagonal() for p in self._P])  # (A, S)
-            self._self_loop = self._col[:, j_state] == np.arange(n)[None, :]  # (A, n)
-            # P_big[(u, s), col(u, s'')] = P[u][s, s'']: one sparse product gives every P[u] X_u.
-            coo = [p.tocoo() for p in self._P]
-            self._P_big = scipy.sparse.csr_matrix(
+        return n_rows, base
+
+    def _prepare_operator(self) -> None:
+        """The policy-independent arrays of the matrix-free operator (``solver="iterative"``).
+
+        ``(K x)_j = sum_u' w[j, u'] (P[u'] x[col[u']])[state(j)]``, ``O(A nnz(P) + A n)`` per
+        product: ``_P_big`` (A S, n) stacks the ``P[u]`` with their columns mapped to unknowns,
+        ``_pdiag`` (A, S) and ``_self_loop`` (A, n) give the operator's diagonal.
+        """
+        A, S, n = self.n_actions, self.n_states, self.n_unknowns
+        self._pdiag = np.stack([p.diagonal() for p in self._P])  # (A, S)
+        self._self_loop = self._col[:, self._j_state] == np.arange(n)[None, :]  # (A, n)
+        # P_big[(u, s), col(u, s'')] = P[u][s, s'']: one sparse product gives every P[u] X_u.
+        coo = [p.tocoo() for p in self._P]
+        self._P_big = scipy.sparse.csr_matrix(
+            (
+                np.concatenate([c.data for c in coo]),
                 (
-                    np.concatenate([c.data for c in coo]),
-                    (
-                        np.concatenate([u * S + c.row for u, c in enumerate(coo)]),
-                        np.concatenate([self._col[u, c.col] for u, c in enumerate(coo)]),
-                    ),
+                    np.concatenate([u * S + c.row for u, c in enumerate(coo)]),
+                    np.concatenate([self._col[u, c.col] for u, c in enumerate(coo)]),
                 ),
-                shape=(A * S, n),
-            )
-            return
+            ),
+            shape=(A * S, n),
+        )
+
+    def _prepare_matrix(self, n_rows: np.ndarray, base: np.ndarray) -> None:
+        """The policy-independent entries of ``K`` (``solver="dense"`` or ``"direct"``).
+
+        One entry ``(j, col(u', s''), P[u'][s, s''], widx)`` per unknown ``j = (s, k)`` and
+        nonzero ``P[u'][s, s'']``, its weight ``w.ravel()[widx] = w[j_rep(j), u']``; kept as
+        flat indices for the dense solve, as a :class:`_WeightedSparse` for SuperLU.
+
+        Parameters
+        ----------
+        n_rows, base : numpy.ndarray, shape (S,)
+            As returned by :meth:`_number_unknowns`.
+        """
+        A, n, j_rep = self.n_actions, self.n_unknowns, self._j_rep
         rows, cols, coef, widx = [], [], [], []
         for u2, c in enumerate(p.tocoo() for p in self._P):
             # every unknown (s, k) at the source state s of an entry P[u2][s, s'']
@@ -140,7 +211,7 @@ class SparseMemorylessEvaluator:
             coef.append(c.data[e])
             widx.append(j_rep[j] * A + u2)
         rows, cols, coef, widx = (np.concatenate(x) for x in (rows, cols, coef, widx))
-        if solver == "dense":
+        if self.solver == "dense":
             self._dense = (rows * n + cols, coef, widx)
         else:
             self._system = _WeightedSparse(n, rows, cols, coef, widx, self.gamma)
