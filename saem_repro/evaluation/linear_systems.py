@@ -77,8 +77,9 @@ def choose_solver(
     4000-unknown solve take 10 s while BiCGSTAB converges in ~17 iterations). The choice
     depends only on the model, never on timings, so results are a pure function of the
     inputs. ``small_dense=False`` drops the small-size rule (for
-    :class:`SparseMemorylessEvaluator`, whose sparse solves beat LAPACK already at a few
-    hundred sparse unknowns and which has no earlier dense results to keep).
+    :class:`~saem_repro.evaluation.memoryless_sparse.SparseMemorylessEvaluator`, whose
+    sparse solves beat LAPACK already at a few hundred sparse unknowns and which has no
+    earlier dense results to keep).
     """
     if (small_dense and n <= DENSE_MAX_UNKNOWNS) or (
         nnz >= DENSE_MIN_DENSITY * n * n and n <= 4 * DENSE_MAX_UNKNOWNS
@@ -93,8 +94,9 @@ class _WeightedSparse:
     """``I - gamma K(w)`` with ``K = sum_e coef_e w[widx_e] e_{row_e} e_{col_e}^T`` in CSR.
 
     The sparsity pattern (with the diagonal) is fixed by the model; only the weights
-    ``w`` (policy-dependent: ``pi_S`` or ``M`` below) change, so each policy costs one
-    gather, one multiply and one ``bincount`` over the nonzeros -- no sorting.
+    ``w`` (policy-dependent: ``pi_S`` or ``M`` of
+    :class:`~saem_repro.evaluation.memoryless_sparse.SparseMemorylessEvaluator`) change, so each
+    policy costs one gather, one multiply and one ``bincount`` over the nonzeros -- no sorting.
     """
 
     def __init__(self, n: int, rows, cols, coef, widx, gamma: float) -> None:

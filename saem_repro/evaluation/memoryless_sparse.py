@@ -1,7 +1,8 @@
 """Exact value of a memoryless policy for models given as ``scipy.sparse`` arrays
 (:class:`SparseMemorylessEvaluator`), with the smallest exact linear system: actions that
-observe alike at a state share one unknown. :class:`saem_repro.evaluation.memoryless_value.MemorylessEvaluator`
-delegates to it for systems too large for a dense solve.
+observe alike at a state share one unknown.
+:class:`saem_repro.evaluation.memoryless_value.MemorylessEvaluator` delegates to it for
+systems too large for a dense solve.
 """
 
 from __future__ import annotations
@@ -55,13 +56,13 @@ def _observation_rows(O, A: int, S: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 class SparseMemorylessEvaluator:
-    """:class:`MemorylessEvaluator`'s value on ``scipy.sparse`` arrays, with the smallest
-    exact system.
+    """:class:`~saem_repro.evaluation.memoryless_value.MemorylessEvaluator`'s value on
+    ``scipy.sparse`` arrays, with the smallest exact system.
 
     The same exact value (eq. 1) of a memoryless policy, for models given as sparse
-    arrays -- so models too large for :class:`TabularModel`'s dense ``(A, S, S)`` arrays
-    (10^5 states) can be evaluated. The unknowns are the arrival values
-    ``X(u,s) = sum_o O[u,s,o] V(s,o)`` (see :class:`MemorylessEvaluator`), which depend on
+    arrays -- so models too large for :class:`~saem_repro.models.tabular.TabularModel`'s
+    dense ``(A, S, S)`` arrays (10^5 states) can be evaluated. The unknowns are the arrival values
+    ``X(u,s) = sum_o O[u,s,o] V(s,o)`` (see ``MemorylessEvaluator``), which depend on
     ``u`` only through the row ``O[u,s,:]``: actions with the same observation row at ``s``
     share one unknown ``X(s,k)``, ``k = kappa(u,s)`` indexing the distinct rows at ``s``.
     With ``M_k(s,u') = sum_o O_k[s,o] pi(u'|o)``,

@@ -61,10 +61,11 @@ class MemorylessEvaluator:
     The policy-independent arrays are prepared once, so evaluating many policies along a
     learning curve costs one solve each. ``solver="auto"`` picks it by the system's size
     and density (:func:`choose_solver`): a dense LAPACK solve for small systems (the
-    paper's problems), SuperLU on ``scipy.sparse`` arrays (:class:`SparseMemorylessEvaluator`)
+    paper's problems), SuperLU on ``scipy.sparse`` arrays
+    (:class:`~saem_repro.evaluation.memoryless_sparse.SparseMemorylessEvaluator`)
     for larger sparse ones with local structure, Jacobi-preconditioned BiCGSTAB to a relative
-    residual of :data:`ITERATIVE_RTOL` for expander-like ones. For an MDP model
-    the policy is state-conditioned and this is plain MDP policy evaluation.
+    residual of :data:`~saem_repro.evaluation.linear_systems.ITERATIVE_RTOL` for expander-like
+    ones. For an MDP model the policy is state-conditioned and this is plain MDP policy evaluation.
     """
 
     def __init__(self, model: TabularModel, rewards=None, reduction: str = "auto", solver: str = "auto"):
