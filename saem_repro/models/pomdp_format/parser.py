@@ -1,0 +1,108 @@
+"""The ``.pomdp`` parser: the driver over the entries and the checks on the result."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from saem_repro.models.pomdp_format.cursor import _Cursor
+from saem_repro.models.pomdp_format.entries import _Entries
+from saem_repro.models.pomdp_format.preamble import _Preamble
+from saem_repro.models.pomdp_format.start import _Start
+from saem_repro.models.pomdp_format.tokens import _BODY, _NUM_RE, _PREAMBLE
+from saem_repro.models.tabular import ROW_SUM_ATOL
+
+
+class _Parser(_Preamble, _Start, _Entries, _Cursor):
+    """Recursive-descent parser over the token list; keeps the line of every token."""
+
+    def parse(self) -> dict:
+        if self.toks and self.toks[0].startswith("<"):
+            raise self.error(
+                self.lines[0],
+                f"starts with {self.toks[0]!r}: this looks like an XML (POMDPX) file, "
+                "not Cassandra's .pomdp text format",
+            )
+        while self.pos < len(self.toks):
+            tok = self.toks[self.pos]
+            line = self.lines[self.pos]
+            if tok in _PREAMBLE:
+                if self.body:
+                    raise self.error(
+                        line, f"'{tok}:' belongs to the preamble, which must precede all start/T/O/R entries"
+                    )
+                if tok in self.seen:
+                    raise self.error(line, f"duplicate '{tok}:' (first given on line {self.seen[tok]})")
+                self.seen[tok] = line
+                self.pos += 1
+                self.expect_colon(f"'{tok}'")
+                getattr(self, f"_p_{tok}")(line)
+            elif tok in _BODY:
+                if not self.body:
+                    self._begin_body(line, f"'{tok}'")
+                self.pos += 1
+                {"start": self._start, "T": self._T, "O": self._O, "R": self._R}[tok](line)
+            elif _NUM_RE.match(tok):
+                raise self.error(
+                    line,
+                    f"unexpected number {tok!r}: expected a keyword "
+                    "(too many numbers in the previous entry?)",
+                )
+            elif self.start_line == self.pos and tok in self.lookup.get("state", {}):
+                raise self.error(
+                    line,
+                    f"'start:' takes one state, got a second one {tok!r} "
+                    "(use 'start include: <state> <state> ...' for a uniform start over several)",
+                )
+            else:
+                raise self.error(
+                    line,
+                    f"unknown keyword {tok!r} (expected one of "
+                    f"{', '.join(k + ':' for k in _PREAMBLE + _BODY)})",
+                )
+        if not self.body:
+            self._begin_body(self.eof_line, "the end of the file")
+        return self._finish()
+
+    # -- result --------------------------------------------------------------------------
+    def _check_rows(self, tag: str, arr: np.ndarray, row_line: np.ndarray, kind: str) -> None:
+        sums = arr.sum(axis=-1)
+        bad = np.argwhere(np.abs(sums - 1.0) > ROW_SUM_ATOL)
+        if not bad.size:
+            return
+        a, s = (int(i) for i in bad[0])
+        act = self.names["action"][a] if self.names["action"] else str(a)
+        st = self.names["state"][s] if self.names["state"] else str(s)
+        where = f"{tag} row for action {act!r}, {kind} {st!r}"
+        if row_line[a, s] == 0:
+            raise self.error(
+                self.eof_line, f"{where} was never specified (it sums to {sums[a, s]:.10g}, not 1)"
+            )
+        raise self.error(
+            int(row_line[a, s]),
+            f"{where} sums to {sums[a, s]:.10g}, not 1 "
+            f"(tolerance {ROW_SUM_ATOL:g}); this is the last entry touching it",
+        )
+
+    def _finish(self) -> dict:
+        self._check_rows("T", self.P, self.P_line, "state")
+        if not self.mdp:
+            self._check_rows("O", self.O, self.O_line, "end state")
+        if self.R4 is None:
+            R = self.R3
+        else:
+            expected = np.einsum("ato,asto->ast", self.O, self.R4)
+            constant = np.all(self.R4 == self.R4[..., :1], axis=-1)
+            R = np.where(constant, self.R4[..., 0], expected)
+        if self.cost:
+            R = -R + 0.0  # "+ 0.0" turns the -0.0 of unrewarded transitions into 0.0
+        S = self.sizes["state"]
+        return dict(
+            P=self.P,
+            R=R,
+            O=None if self.mdp else self.O,
+            discount=self.discount,
+            start=self.start if self.start is not None else np.full(S, 1.0 / S),
+            state_names=self.names["state"],
+            action_names=self.names["action"],
+            observation_names=None if self.mdp else self.names["observation"],
+        )

@@ -1,0 +1,42 @@
+"""Reader API: ``.pomdp`` text or file -> :class:`~saem_repro.models.tabular.TabularModel`."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from saem_repro.errors import ModelError, PomdpFormatError
+from saem_repro.models.pomdp_format.parser import _Parser
+from saem_repro.models.tabular import TabularModel
+
+
+def parse_pomdp(text: str, filename: str = "<string>") -> TabularModel:
+    """Parse ``.pomdp`` text into a :class:`TabularModel` (see the module docstring).
+
+    ``filename`` is used in error messages and, unless it looks like ``<string>``, its stem
+    becomes ``model.name``. Every problem raises :class:`PomdpFormatError`.
+    """
+    parser = _Parser(text, str(filename))
+    try:
+        fields = parser.parse()
+    except PomdpFormatError:
+        raise
+    except (IndexError, KeyError, ValueError, TypeError) as exc:  # defensive: never leak these
+        raise parser.error(parser.line(), f"cannot parse here ({type(exc).__name__}: {exc})") from exc
+    name = "model" if str(filename).startswith("<") else Path(str(filename)).stem
+    try:
+        return TabularModel(name=name, **fields)
+    except ModelError as exc:
+        raise parser.error(parser.eof_line, str(exc)) from exc
+
+
+def read_pomdp(path: str | os.PathLike) -> TabularModel:
+    """Read a ``.pomdp`` file; ``model.name`` is the file stem."""
+    path = Path(path)
+    data = path.read_bytes()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise PomdpFormatError(str(path), line, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
+    return parse_pomdp(text, str(path))
