@@ -16,7 +16,6 @@ _NUM_RE = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
 _UNSIGNED_RE = re.compile(r"(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
 _INT_RE = re.compile(r"\d+\Z")
 _NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_\-]*\Z")
-_KINDS = ("state", "action", "observation")
 _MAX_LISTED = 8
 
 
