@@ -40,10 +40,56 @@ settings.load_profile(HYPOTHESIS_PROFILE)
 
 
 def pytest_collection_modifyitems(config, items):
-    """Executed notebooks belong to the full tier."""
+    """Executed notebooks belong to the full tier; the tests that read the one quick-workflow
+    run share one xdist worker (``--dist loadgroup``), so it runs once."""
     for item in items:
         if item.path.suffix == ".ipynb":
             item.add_marker(pytest.mark.slow)
+        if "quick_workflow_run" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group("quick_workflow"))
+
+
+#: Kernel families compiled side by side before a whole-suite run (``saem-repro warm-jit
+#: --kinds``): two processes of about equal compile time on a cold cache.
+WARM_UP_GROUPS = ("saem", "fsc,perseus,baselines")
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_sessionstart(session):
+    """Before a run of the whole suite (no paths given), fill Numba's on-disk cache with
+    every kernel family, the families compiled in parallel processes, before the xdist
+    workers start: a cold cache costs about 215 CPU-seconds of compilation, and workers
+    that each met it on their own would compile the same kernels twice. A warm cache makes
+    this a few seconds. ``SAEM_REPRO_WARM_UP=0`` skips it, ``=1`` forces it."""
+    import subprocess
+    import sys
+    import time
+
+    config = session.config
+    if hasattr(config, "workerinput") or config.option.collectonly:
+        return
+    wanted = os.environ.get("SAEM_REPRO_WARM_UP")
+    whole_suite = config.args_source == pytest.Config.ArgsSource.TESTPATHS
+    if wanted == "0" or (wanted != "1" and not whole_suite):
+        return
+    t0 = time.perf_counter()
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "saem_repro", "warm-jit", "--kinds", kinds],
+            cwd=REPO_ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for kinds in WARM_UP_GROUPS
+    ]
+    failed = [kinds for kinds, proc in zip(WARM_UP_GROUPS, procs) if proc.wait() != 0]
+    reporter = config.pluginmanager.get_plugin("terminalreporter")
+    if reporter is not None:
+        note = f"; failed for {failed} (the tests compile what they need)" if failed else ""
+        reporter.write_line(
+            f"Numba cache warmed ({', '.join(WARM_UP_GROUPS)}) in {time.perf_counter() - t0:.0f} s{note}"
+        )
 
 
 def shared_file(name: str) -> Path:

@@ -202,6 +202,7 @@ def test_quick_beyond_target(tmp_path):
     assert foot[foot.variant == "terminal"].max_policy_deviation.max() < 1e-10
 
 
+@pytest.mark.slow
 def test_overlapping_seeds_stop_the_workflow_naming_the_key(tmp_path):
     _copy(tmp_path)
     cfg = yaml.safe_load((tmp_path / QUICK).read_text())

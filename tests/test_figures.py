@@ -539,6 +539,7 @@ save_figure(plot_sample_size(learning_curves(runs), "chain", reference=1.0), sys
 """
 
 
+@pytest.mark.slow
 def test_save_figure_identical_across_processes(tmp_path):
     """Different hash seeds (set and dict order) and a hostile matplotlibrc give the same bytes."""
     rc_file = tmp_path / "matplotlibrc"

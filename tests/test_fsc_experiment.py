@@ -70,6 +70,7 @@ def test_command_line_writes_outputs_and_rejects_bad_arguments(tmp_path, capsys,
     assert not (tmp_path / "x.parquet").exists()
 
 
+@pytest.mark.slow
 def test_fsc_target_dry_run_passes_each_cells_settings(tmp_path):
     """``snakemake -n fsc`` on the quick FSC config: one runs job per cell, and an extra
     variant's prior / restarts reach its command line (the main grid's do not change)."""

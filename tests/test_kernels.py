@@ -133,6 +133,7 @@ def test_statistic_equals_reference_on_same_trajectories(name, case):
             )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env", ["chain", "hallway"])
 def test_benchmark_steps_floor_records_the_kernels_trajectories(env):
     # The benchmark's step-only comparison point runs the kernel's step on its lanes:
@@ -462,6 +463,7 @@ def test_bit_identical_for_one_and_two_threads_in_process():
             assert x.tobytes() == y.tobytes()
 
 
+@pytest.mark.slow
 def test_bit_identical_for_numba_num_threads_1_and_2_subprocesses():
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     procs = {}
@@ -651,6 +653,7 @@ def _check_report(report: pd.DataFrame) -> None:
     assert list(report["source"]) == list(expected_source)
 
 
+@pytest.mark.slow
 def test_warm_jit_in_a_fresh_process_loads_or_compiles(tmp_path):
     """A new process has no kernel in memory, so the first statistic row must load from the
     cache or compile; the CLI writes the same table as TSV (atomically: no temporary left)."""
