@@ -67,3 +67,18 @@ def test_readme_cli_commands_run(tmp_path, monkeypatch):
     for command in commands:
         argv = _shrunk(command.split()[1:])
         assert main(argv) == 0, command
+
+
+def test_readme_test_commands_are_the_ones_ci_runs():
+    """The README's test commands (the fast and the full tier) are exactly what ``.ci/run``
+    runs, so CI checks them as written."""
+    ci = (README.parent / ".ci" / "run").read_text(encoding="utf-8").splitlines()
+    shown = [
+        re.sub(r"\s+#.*$", "", line).strip()
+        for block in re.findall(r"```bash\n(.*?)```", README.read_text(encoding="utf-8"), re.S)
+        for line in block.splitlines()
+        if "python -m pytest" in line and not line.lstrip().startswith("SAEM_REPRO_POMDP_FILES")
+    ]
+    shown = list(dict.fromkeys(shown))
+    assert shown == ["python -m pytest", 'HYPOTHESIS_PROFILE=ci python -m pytest -m "slow or hypothesis"']
+    assert all(command in (line.strip() for line in ci) for command in shown)
