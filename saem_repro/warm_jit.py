@@ -110,7 +110,8 @@ def _warm_saem(report: _Report) -> None:
 
 
 def _warm_fsc(report: _Report) -> None:
-    """The serial and threaded finite-state-controller statistic on Hallway."""
+    """The serial and threaded finite-state-controller statistic on Hallway, and the
+    sampled return that scores the model-free restarts (its trajectory kernel)."""
     from saem_repro.models import hallway
     from saem_repro.policies.fsc import FiniteStateController
     from saem_repro.sampling.fsc_sampler import FscSampler
@@ -125,6 +126,7 @@ def _warm_fsc(report: _Report) -> None:
             "infinite",
             lambda: sampler.fsc_statistic(fsc, 4, 1, parallel=parallel),
         )
+    report.timed("fsc_sampled_return", model.name, "infinite", lambda: sampler.sampled_return(fsc, 4, 1))
 
 
 def _warm_perseus(report: _Report) -> None:
