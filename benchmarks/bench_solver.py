@@ -1,4 +1,4 @@
-"""Benchmark of the Perseus solver against the targets of issue 11.
+"""Benchmark of the Perseus solver against its anytime targets.
 
 Targets (this 2-core machine): Hallway lower bound >= 1.00 within 15 s and >= 1.01 within
 60 s with a consistent simulated value; Tiger (gamma = 0.95) within 0.1 % of 19.37.

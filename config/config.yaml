@@ -47,7 +47,7 @@ resources:
   run_mem_mb: 1000
   run_runtime_min: 20
 
-# Issue 11 (`snakemake --cores 2 beyond`): model-free baselines and SAEM ablations.
+# The beyond target (`snakemake --cores 2 beyond`): model-free baselines and SAEM ablations.
 beyond:
   seeds: 20                      # reported seeds 0..19
   tune_seeds: [1000, 1001, 1002] # disjoint from the reported seeds

@@ -1,4 +1,4 @@
-# Finite-state-controller experiments (issue 12): snakemake --cores 2 fsc
+# Finite-state-controller experiments: snakemake --cores 2 fsc
 # Read by workflow/rules/fsc.smk (validated against config/fsc.schema.yaml). Another file:
 #   SAEM_REPRO_FSC_CONFIG=config/fsc_quick.yaml snakemake --cores 2 fsc
 schedule: null        # null: the SAEM schedule of config/config.yaml (saem.schedule, constant:0.7);

@@ -103,7 +103,7 @@ properties:
       seed: {type: integer, minimum: 0}
   beyond:
     type: object
-    description: Issue 11 (snakemake --cores 2 beyond) -- baselines and SAEM ablations.
+    description: The beyond target (snakemake --cores 2 beyond) -- model-free baselines and SAEM ablations.
     additionalProperties: false
     required: [seeds, tune_seeds, budget, tune_budget, score_steps, report_steps, algos, envs, grids, ablations]
     properties:

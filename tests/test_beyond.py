@@ -1,4 +1,4 @@
-"""Issue 11 analyses: the footnote's update in expectation, exact EM, the summaries, and a
+"""The beyond analyses: the footnote's update in expectation, exact EM, the summaries, and a
 quick configuration of ``snakemake --cores 2 beyond`` end to end."""
 
 from __future__ import annotations

@@ -150,7 +150,7 @@ def test_bad_input_one_line_exit_2_nothing_written(tmp_path, capsys, monkeypatch
 
 
 def test_default_delta_is_valid_for_a_discount_close_to_one(tmp_path):
-    """Issue 10: a file with gamma = 0.999 runs without --delta; the default is (1 + gamma)/2."""
+    """A file with gamma = 0.999 runs without --delta; the default is (1 + gamma)/2."""
     path = tmp_path / "g.pomdp"
     path.write_text(GOOD_POMDP)
     out = tmp_path / "run.csv"

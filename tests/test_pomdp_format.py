@@ -644,7 +644,7 @@ def test_model_error_from_construction_becomes_format_error():
     assert info.value.__cause__.__class__.__name__ == "ModelError"
 
 
-# -- pomdp-solve forms added for the whole format (issue 10) ----------------------------------
+# -- pomdp-solve forms of the whole format ----------------------------------------------------
 @pytest.mark.parametrize("gamma", ["1.0", "1", "0", "0.0", "1e0"])
 def test_discount_closed_interval_like_pomdp_solve(gamma):
     m = parse_pomdp(PRE3.replace("0.9", gamma) + BODY3)

@@ -1,4 +1,4 @@
-"""Where SAEM stands (issue 11): model-free baselines on the same axes, and the paper's
+"""Where SAEM stands: model-free baselines on the same axes, and the paper's
 untested statements as ablations.
 
 Everything here is a pure function of its arguments (model, configuration, seeds). The

@@ -220,7 +220,7 @@ def _footnote_md(foot: pd.DataFrame) -> str:
 def _intro_lines(cfg: Mapping, ref_notes: Sequence[str]) -> list[str]:
     n_seeds = int(cfg["seeds"])
     return [
-        "# Where SAEM stands: baselines and ablations (issue 11)",
+        "# Where SAEM stands: baselines and ablations",
         "",
         f"Configuration `{cfg.get('profile', 'beyond')}`: {n_seeds} reported seeds (0..{n_seeds - 1}), "
         f"hyper-parameters chosen on tuning seeds {cfg['tune_seeds']} with budget {int(cfg['tune_budget']):.0e} steps "

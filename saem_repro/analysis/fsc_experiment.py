@@ -1,4 +1,4 @@
-"""The finite-state-controller experiments (issue 12): SAEM-FSC runs, the exact-gradient
+"""The finite-state-controller experiments: SAEM-FSC runs, the exact-gradient
 reference per ``N``, the summary table and the figure.
 
 Command line (used by ``workflow/rules/fsc.smk``)::

@@ -17,7 +17,7 @@ included, and the action still sees the current observation directly. Why this f
   experiment (Section 6), so every memoryless result is the ``N = 1`` special case;
 * with ``pi(u | n)`` (a Moore controller) an ``N``-node FSC cannot even represent the
   memoryless optimum unless ``N >= O``; with ``pi(u | n, o)`` memory is spent only on what
-  the current observation does not already say (issue 12's measurements use this form);
+  the current observation does not already say (the FSC experiments use this form);
 * conditioning the first node on ``o_0`` lets the memory hold ``o_0`` too (with a
   fixed or observation-free initial node, ``n_t`` would be a function of ``o_1..o_t``
   only). A fixed start node is the special case of one-hot rows of ``iota``.

@@ -1,4 +1,4 @@
-# Issue 11: model-free baselines on SAEM's axes and the paper's statements as ablations.
+# Model-free baselines on SAEM's axes and the paper's statements as ablations.
 # Run: snakemake --cores 2 beyond   (configuration: the `beyond:` section of the config)
 import json
 import os
@@ -116,7 +116,7 @@ rule beyond_solver:
 
 
 rule beyond_report:
-    """Tables, results/beyond.md and the figures of issue 11."""
+    """Tables, results/beyond.md and the figures of the baselines and ablations."""
     conda:
         "../envs/saem-repro.yaml"
     input:
@@ -151,6 +151,6 @@ rule beyond_report:
 
 
 rule beyond:
-    """Everything of issue 11 (baselines, ablations, report)."""
+    """Everything of the beyond target (baselines, ablations, report)."""
     input:
         rules.beyond_report.output,

@@ -1,4 +1,4 @@
-# Finite-state controllers (issue 12): snakemake --cores 2 fsc
+# Finite-state controllers: snakemake --cores 2 fsc
 # Settings: config/fsc.yaml, or the file named by SAEM_REPRO_FSC_CONFIG (read in fsc_common.smk).
 
 

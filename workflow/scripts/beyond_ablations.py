@@ -1,4 +1,4 @@
-"""The paper's statements as ablations of SAEM (issue 11, item 3); one subcommand each.
+"""The paper's statements as ablations of SAEM; one subcommand each.
 
     python workflow/scripts/beyond_ablations.py terminal --env chain --config-json J --out R.parquet
     python workflow/scripts/beyond_ablations.py delta    --env hallway --config-json J --out R.parquet

@@ -1,4 +1,4 @@
-"""Tables (results/beyond/*.csv, results/beyond.md) and figures (figures/beyond/) of issue 11.
+"""Tables (results/beyond/*.csv, results/beyond.md) and figures (figures/beyond/) of the beyond target.
 
     python workflow/scripts/beyond_report.py --config-json J --learners R1.parquet ... \
         --tuning T1.csv ... --terminal A.parquet ... --delta D.parquet --horizon H.parquet \
