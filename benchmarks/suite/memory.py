@@ -1,5 +1,5 @@
-"""``memory``: bytes of the packed alias tables per non-zero of the model, against the
-previous fixed-width format, on the benchmark environments and generated sparse POMDPs."""
+"""``memory``: bytes of the packed alias tables per non-zero of the model, against a
+fixed-width format, on the benchmark environments and generated sparse POMDPs."""
 
 from __future__ import annotations
 
@@ -35,11 +35,11 @@ def _sparse_model(n_states: int, seed: int = 0):
 
 
 def bench_memory(rows: Rows, cfg: Config, models: dict) -> None:
-    """Bytes of the packed alias tables against the non-zeros they represent, and the
-    previous fixed-width format (16 bytes per column, every row as wide as the widest)."""
+    """Bytes of the packed alias tables against the non-zeros they represent, and a
+    fixed-width format (16 bytes per column, every row as wide as the widest)."""
 
     def fixed_width_bytes(model) -> int:
-        # The previous format (removed with saem_repro/sampling/legacy.py): per table
+        # The fixed-width format, the plain alternative to packing: per table
         # (start, P, and for a POMDP O and Z0) n_rows * widest support columns of a float64
         # threshold, an int32 outcome and an int32 alternative.
         S, A = model.n_states, model.n_actions
