@@ -150,8 +150,8 @@ class _FixedUniform:
 @SETTINGS
 @given(near_stochastic_models(), st.sampled_from([0.0, 0.5, 1.0 - 2.0**-53]))
 def test_gym_env_draws_positive_mass_at_the_extreme_uniforms(model, u):
-    """The largest uniform below 1 is where a row summing to 1 - 1e-6 with trailing zeros
-    used to land on a zero-mass entry."""
+    """The largest uniform below 1 is where a draw over a row summing to 1 - 1e-6 with
+    trailing zeros can land on a zero-mass entry."""
     env = gym_module.TabularPomdpEnv(model)
     env.reset(seed=0)
     env._np_random = _FixedUniform(u)

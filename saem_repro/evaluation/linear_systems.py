@@ -78,8 +78,8 @@ def choose_solver(
     depends only on the model, never on timings, so results are a pure function of the
     inputs. ``small_dense=False`` drops the small-size rule (for
     :class:`~saem_repro.evaluation.memoryless_sparse.SparseMemorylessEvaluator`, whose
-    sparse solves beat LAPACK already at a few hundred sparse unknowns and which has no
-    earlier dense results to keep).
+    sparse solves beat LAPACK already at a few hundred sparse unknowns and whose results
+    no committed dense result pins).
     """
     if (small_dense and n <= DENSE_MAX_UNKNOWNS) or (
         nnz >= DENSE_MIN_DENSITY * n * n and n <= 4 * DENSE_MAX_UNKNOWNS
