@@ -248,7 +248,7 @@ def test_solve_command_writes_outputs(tmp_path, capsys):
     out = tmp_path / "solve"
     assert main(["solve", "--env", "tiger", "--stages", "30", "--episodes", "200", "--out", str(out)]) == 0
     table = pd.read_csv(out / "solve.csv")
-    # The columns the anytime report must have (the table has more).
+    # The columns solve.csv must have (the table has more).
     for col in "lower_bound upper_bound simulated_mean simulated_ci95 seconds n_alpha n_beliefs".split():
         assert col in table.columns
     assert list(table["convention"]) == ["o0", "b0"]
