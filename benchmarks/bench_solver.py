@@ -10,7 +10,7 @@ conventions (``o0``: the project's, a first observation before the first action;
 the literature's) with the wall and CPU time at which each threshold was first reached
 (from the per-stage trace). The machine is shared: the load average before and after each
 case is recorded, and the CPU time of the solving process is the figure that does not
-depend on other sessions. Best of ``--rounds`` (by the final b0 lower bound).
+depend on other users of the machine. Best of ``--rounds`` (by the final b0 lower bound).
 
 Usage: ``python benchmarks/bench_solver.py [--rounds 1] [--out results/bench_solver.csv]``
 """
