@@ -700,7 +700,12 @@ def test_warm_jit_warms_the_chosen_families_in_a_fixed_order():
     assert parse_kinds(" fsc, saem ") == ("fsc", "saem")
     report = warm_jit(("perseus", "fsc"))
     assert list(report.columns) == WARM_JIT_COLUMNS
-    assert list(report["kernel"]) == ["fsc_statistic", "fsc_statistic_parallel", "fsc_sampled_return", "perseus"]
+    assert list(report["kernel"]) == [
+        "fsc_statistic",
+        "fsc_statistic_parallel",
+        "fsc_sampled_return",
+        "perseus",
+    ]
     expected_source = np.where(
         report["cache_misses"] > 0, "compiled", np.where(report["cache_hits"] > 0, "cache", "none")
     )
