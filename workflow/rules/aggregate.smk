@@ -20,5 +20,9 @@ rule aggregate:
     resources:
         mem_mb=res("aggregate", 2000, 5)["mem_mb"],
         runtime=res("aggregate", 2000, 5)["runtime"],
-    script:
-        "../scripts/aggregate.py"
+    params:
+        cfg=lambda w: CONFIG_JSON,  # a function: no wildcard expansion of its braces
+    shell:
+        "python workflow/scripts/aggregate.py --config-json {params.cfg:q} --runs {input.runs}"
+        " --references {input.references} --out-runs {output.runs} --out-curves {output.curves}"
+        " --out-final {output.final} --out-final-md {output.final_md} > {log} 2>&1"

@@ -1,10 +1,13 @@
 # Shared definitions for the rules.
+import json
 import os
 
-from saem_repro.workflow_config import env_file, gather_seed_files, resolve_delta, rule_resources, seed_batches
+from saem_repro.workflow_config import env_file, resolve_delta, rule_resources, seed_batches
 
 ENVS = config["envs"]
 SEEDS = config["seeds"]
+# The resolved configuration, for the scripts that record it in their provenance.
+CONFIG_JSON = json.dumps(config, sort_keys=True, default=str)
 # The seeds of each run job of one (env, m); rule gather_runs puts their outputs together.
 SEED_BATCHES = seed_batches(SEEDS, config["seeds_per_job"])
 

@@ -16,8 +16,8 @@ rule builtin_model:
     resources:
         mem_mb=res("builtin_model", 500, 5)["mem_mb"],
         runtime=res("builtin_model", 500, 5)["runtime"],
-    script:
-        "../scripts/builtin_model.py"
+    shell:
+        "python workflow/scripts/builtin_model.py --model {wildcards.model} --out {output} > {log} 2>&1"
 
 
 rule warm_jit:

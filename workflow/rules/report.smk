@@ -11,16 +11,17 @@ rule reference_values:
     output:
         f"{RESULTS}/reference_values.csv",
     params:
-        envs={env: env_source(env) for env in ENVS},
-        reference=config["reference"],
+        envs=" ".join(f"--env {env}={env_source(env)}" for env in ENVS),
+        reference=lambda w: json.dumps(config["reference"], sort_keys=True),
     log:
         f"{LOGS}/reference_values.log",
     threads: res("reference_values", 1000, 10)["threads"]
     resources:
         mem_mb=res("reference_values", 1000, 10)["mem_mb"],
         runtime=res("reference_values", 1000, 10)["runtime"],
-    script:
-        "../scripts/reference_values.py"
+    shell:
+        "python workflow/scripts/reference_values.py {params.envs} --reference-json {params.reference:q}"
+        " --out {output} > {log} 2>&1"
 
 
 rule figures:
@@ -38,16 +39,19 @@ rule figures:
             for f in expand(f"{FIGDIR}/{{fig}}.{{ext}}", fig=FIGURES, ext=("pdf", "png"))
         ],
     params:
-        figures=config["figures"],
-        envs=list(ENVS),
+        figures=lambda w: json.dumps(config["figures"], sort_keys=True),
+        envs=" ".join(ENVS),
+        out=lambda w, output: os.path.dirname(output[0]),
     log:
         f"{LOGS}/figures.log",
     threads: res("figures", 2000, 5)["threads"]
     resources:
         mem_mb=res("figures", 2000, 5)["mem_mb"],
         runtime=res("figures", 2000, 5)["runtime"],
-    script:
-        "../scripts/figures.py"
+    shell:
+        "python workflow/scripts/figures.py --runs {input.runs} --curves {input.curves}"
+        " --references {input.references} --figures-json {params.figures:q} --envs {params.envs}"
+        " --out {params.out} > {log} 2>&1"
 
 
 rule theorem1_env:
@@ -62,19 +66,16 @@ rule theorem1_env:
         f"{RESULTS}/theorem1/{{env}}.csv",
     params:
         source=lambda w: env_source(w.env),
-        deltas=lambda w: config["theorem1"]["deltas"][w.env],
-        n_random=config["theorem1"]["n_random"],
-        n_mc=config["theorem1"]["n_mc"],
-        rel_halfwidth=config["theorem1"].get("rel_halfwidth"),
-        seed=config["theorem1"]["seed"],
+        cfg=lambda w: CONFIG_JSON,  # a function: no wildcard expansion of its braces
     log:
         f"{LOGS}/theorem1_{{env}}.log",
     threads: res("theorem1_env", 2000, 20)["threads"]
     resources:
         mem_mb=res("theorem1_env", 2000, 20)["mem_mb"],
         runtime=res("theorem1_env", 2000, 20)["runtime"],
-    script:
-        "../scripts/theorem1.py"
+    shell:
+        "python workflow/scripts/theorem1.py --config-json {params.cfg:q} --env {wildcards.env}"
+        " --source {params.source} --policy {input.policy} --out {output} > {log} 2>&1"
 
 
 rule theorem1:
@@ -93,8 +94,11 @@ rule theorem1:
     resources:
         mem_mb=res("theorem1", 1000, 5)["mem_mb"],
         runtime=res("theorem1", 1000, 5)["runtime"],
-    script:
-        "../scripts/theorem1_table.py"
+    params:
+        cfg=lambda w: CONFIG_JSON,  # a function: no wildcard expansion of its braces
+    shell:
+        "python workflow/scripts/theorem1_table.py --config-json {params.cfg:q} --rows {input}"
+        " --out-csv {output.csv} --out-md {output.md} --out-tex {output.tex} > {log} 2>&1"
 
 
 rule summary:
@@ -110,7 +114,7 @@ rule summary:
         csv=report(f"{RESULTS}/claims.csv", caption="../report/claims.rst", category="Tables"),
         md=f"{RESULTS}/summary.md",
     params:
-        figures=config["figures"],
+        cfg=lambda w: CONFIG_JSON,  # a function: no wildcard expansion of its braces
         profile=PROFILE,
     log:
         f"{LOGS}/summary.log",
@@ -118,8 +122,10 @@ rule summary:
     resources:
         mem_mb=res("summary", 2000, 5)["mem_mb"],
         runtime=res("summary", 2000, 5)["runtime"],
-    script:
-        "../scripts/summary.py"
+    shell:
+        "python workflow/scripts/summary.py --config-json {params.cfg:q} --runs {input.runs}"
+        " --final {input.final} --theorem1 {input.theorem1} --references {input.references}"
+        " --profile {params.profile} --out-csv {output.csv} --out-md {output.md} > {log} 2>&1"
 
 
 rule provenance:
@@ -137,5 +143,8 @@ rule provenance:
     resources:
         mem_mb=res("provenance", 500, 5)["mem_mb"],
         runtime=res("provenance", 500, 5)["runtime"],
-    script:
-        "../scripts/provenance.py"
+    params:
+        cfg=lambda w: CONFIG_JSON,  # a function: no wildcard expansion of its braces
+    shell:
+        "python workflow/scripts/provenance.py --config-json {params.cfg:q} --runs {input.runs}"
+        " --out {output} > {log} 2>&1"

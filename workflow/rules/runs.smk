@@ -42,6 +42,8 @@ rule gather_runs:
     """Every seed's table and policy of one (env, m), copied byte for byte from its batch
     (so every later table and figure is the same whatever seeds_per_job is)."""
     localrule: True
+    conda:
+        "../envs/saem-repro.yaml"
     input:
         expand(f"{RESULTS}/runs/{{{{env}}}}/m{{{{m}}}}/batch{{batch}}", batch=range(len(SEED_BATCHES))),
     output:
@@ -49,5 +51,6 @@ rule gather_runs:
         policies=expand(f"{RESULTS}/runs/{{{{env}}}}/m{{{{m}}}}/seed{{seed}}.policy.csv", seed=SEEDS),
     log:
         f"{LOGS}/runs/{{env}}/m{{m}}/gather.log",
-    run:  # in Snakemake's own process: a few file copies need no interpreter of their own
-        gather_seed_files(input, [*output.tables, *output.policies], log=log[0])
+    shell:
+        "python workflow/scripts/gather_runs.py --batches {input}"
+        " --outputs {output.tables} {output.policies} --log {log}"
