@@ -39,8 +39,11 @@ def copy_workflow(dest: Path) -> Path:
     return dest
 
 
-def snakemake(workdir: Path, *args: str, timeout: float = 300, env=None) -> subprocess.CompletedProcess:
-    """``python -m snakemake ARGS`` in ``workdir`` with this interpreter."""
+def snakemake(workdir: Path, *args: str, timeout: float = 1200, env=None) -> subprocess.CompletedProcess:
+    """``python -m snakemake ARGS`` in ``workdir`` with this interpreter.
+
+    ``timeout`` only guards against a hung run: a quick run with one job per seed takes
+    about 270 s on a loaded 2-core machine, so a tight limit fails correct runs."""
     return subprocess.run(
         [sys.executable, "-m", "snakemake", *args],
         cwd=workdir,
