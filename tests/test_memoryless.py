@@ -94,3 +94,75 @@ def test_bad_arguments():
         best_deterministic_memoryless(model, n_starts=0)
     with pytest.raises(ValueError, match="shape"):
         MemorylessGradient(model).value_and_gradient(np.ones((2, 2)) / 2)
+
+
+def _fd_directional(grad, theta, d, eps=1e-5):
+    return (
+        grad.softmax_value_and_gradient(theta + eps * d)[0]
+        - grad.softmax_value_and_gradient(theta - eps * d)[0]
+    ) / (2 * eps)
+
+
+@pytest.mark.parametrize("kind", ["mdp", "state", "state_action", "hallway"])
+@pytest.mark.parametrize("solver", ["dense", "direct", "iterative"])
+def test_sparse_gradient_agrees_with_the_dense_one(kind, solver, monkeypatch):
+    """The sparse path (the one models without dense views take), each of its solvers,
+    against the dense adjoint gradient on the same model, and against finite differences."""
+    from saem_repro.evaluation.memoryless_sparse import SparseMemorylessEvaluator
+    from saem_repro.models import tabular
+
+    model = _models()[kind]
+    rng = np.random.default_rng(11)
+    pi = softmax_policy(rng.standard_normal((model.n_policy_inputs, model.n_actions)))
+    v_dense, g_dense = MemorylessGradient(model).value_and_gradient(pi)
+    monkeypatch.setattr(tabular, "DENSE_VIEW_MAX_BYTES", 0)
+    assert not model.has_dense_view
+    grad = MemorylessGradient(model)
+    assert grad.reduction == ("mdp" if kind == "mdp" else "sparse")
+    sparse = SparseMemorylessEvaluator(
+        model.transition_blocks(),
+        model.observation_blocks(),
+        model.r,
+        model.start,
+        model.discount,
+        solver=solver,
+    )
+    v, g = sparse.value_and_gradient(pi)
+    assert v == pytest.approx(v_dense, rel=1e-10)
+    np.testing.assert_allclose(g, g_dense, rtol=1e-10, atol=1e-11)
+    np.testing.assert_allclose(grad.value_and_gradient(pi)[1], g_dense, rtol=1e-10, atol=1e-11)
+    # one entry off the simplex
+    o, a = model.n_policy_inputs - 1, model.n_actions - 1
+    step = np.zeros_like(pi)
+    step[o, a] = 1e-6
+    fd = (
+        sparse.table_value_and_gradient(pi + step)[0] - sparse.table_value_and_gradient(pi - step)[0]
+    ) / 2e-6
+    assert g[o, a] == pytest.approx(fd, rel=1e-5, abs=1e-10)
+
+
+def test_gradient_on_a_model_without_dense_views(monkeypatch):
+    """A grid navigation POMDP whose dense ``P`` exceeds a lowered view limit: value against
+    the sparse evaluator, gradient against finite differences, and ascent improves on the
+    uniform policy."""
+    from saem_repro.models import sparse, tabular
+    from saem_repro.models.registry import load_env
+
+    model = load_env("gridnav:12")
+    limit = sparse.dense_bytes(model.n_actions, model.n_states) * 10  # far below A S^2 doubles
+    monkeypatch.setattr(tabular, "DENSE_VIEW_MAX_BYTES", limit)
+    monkeypatch.setattr(sparse, "DENSE_VIEW_MAX_BYTES", limit)
+    assert not model.has_dense_view
+    with pytest.raises(tabular.ModelError, match="model.P"):
+        _ = model.P
+    grad = MemorylessGradient(model)
+    rng = np.random.default_rng(4)
+    theta = rng.standard_normal((model.n_policy_inputs, model.n_actions))
+    v, g = grad.softmax_value_and_gradient(theta)
+    assert v == pytest.approx(MemorylessEvaluator(model).value(softmax_policy(theta)), rel=1e-10)
+    for _ in range(2):
+        d = rng.standard_normal(theta.shape)
+        assert float(np.sum(g * d)) == pytest.approx(_fd_directional(grad, theta, d), rel=1e-6, abs=1e-10)
+    search = best_stochastic_memoryless(model, n_restarts=2, seed=0, max_iter=50)
+    assert search.best == pytest.approx(MemorylessEvaluator(model).value(search.policy), rel=1e-10)
+    assert search.best > MemorylessEvaluator(model).value(model.uniform_policy())

@@ -12,7 +12,13 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
-from saem_repro.evaluation.linear_systems import SOLVERS, _sparse_solve, _WeightedSparse, choose_solver
+from saem_repro.evaluation.linear_systems import (
+    SOLVERS,
+    _one_blas_thread,
+    _sparse_solve,
+    _WeightedSparse,
+    choose_solver,
+)
 from saem_repro.policies.tabular import check_policy
 
 __all__ = ["SparseMemorylessEvaluator"]
@@ -260,3 +266,84 @@ class SparseMemorylessEvaluator:
         W = self.action_values(pi)
         pi0 = np.asarray(self._Z0 @ pi) if hasattr(self, "_O_flat") else pi
         return float(self._start @ np.einsum("su,su->s", pi0, W))
+
+    def value_and_gradient(self, policy) -> tuple[float, np.ndarray]:
+        """``(V(pi), dV/dpi[o, u])`` for a policy table (n_inputs, A), checked here."""
+        pi = check_policy(policy, self.n_inputs, self.n_actions, input_kind="input")
+        return self.table_value_and_gradient(pi)
+
+    def table_value_and_gradient(self, pi: np.ndarray) -> tuple[float, np.ndarray]:
+        """``(V, dV/dpi)`` of any table ``pi`` (n_inputs, A), unchecked: ``V`` is a rational
+        function of the table, defined off the simplex too (finite-difference checks).
+
+        One factorisation of ``I - gamma K``, a forward and an adjoint solve. Writing the
+        system row ``j = (s, k)`` as ``x_j = sum_u' w[j, u'] W[s, u']`` with
+        ``w[j, u'] = M[rep(j), u']`` and ``V = sum_s start(s) sum_u pi0(s, u) W(s, u)``,
+
+            dV/dpi[o, a] = sum_s start(s) Z0[s, o] W(s, a) + sum_j y_j O[rep(j), o] W(s(j), a),
+
+        with the adjoint ``y = (I - gamma K)^{-T} g``,
+        ``g = gamma sum_u scatter_{col(u, .)}(P[u]^T (start * pi0[:, u]))`` (for an MDP
+        ``O[rep(j), o]`` and ``Z0`` are the identity on states).
+
+        Returns
+        -------
+        value : float
+        gradient : numpy.ndarray, shape (n_inputs, A)
+        """
+        r, gamma, A, n, js = self._r, self.gamma, self.n_actions, self.n_unknowns, self._j_state
+        pomdp = hasattr(self, "_O_flat")
+        M = np.asarray(self._O_flat @ pi) if pomdp else np.asarray(pi, dtype=np.float64)
+        solve, solve_t = self._factor(M)
+        x = solve(np.einsum("ju,ju->j", M[self._j_rep], r[js]))
+        W = r + gamma * np.stack([self._P[u] @ x[self._col[u]] for u in range(A)], axis=1)
+        pi0 = np.asarray(self._Z0 @ pi) if pomdp else M
+        q = self._start[:, None] * pi0  # (S, A)
+        g = sum(np.bincount(self._col[u], weights=self._P[u].T @ q[:, u], minlength=n) for u in range(A))
+        y = solve_t(gamma * g)
+        through = y[:, None] * W[js]  # (n, A), row j weighted by O[rep(j), :]
+        if pomdp:
+            rows = self._O_flat[self._j_rep]
+            grad = np.asarray(self._Z0.T @ (self._start[:, None] * W)) + np.asarray(rows.T @ through)
+        else:
+            grad = self._start[:, None] * W + through  # n = S, j = s
+        return float(np.sum(q * W)), grad
+
+    def _factor(self, M: np.ndarray):
+        """``(solve, solve_transposed)`` for ``I - gamma K`` with weights ``M`` (as ``_solve``)."""
+        if self.solver == "dense":
+            flat, coef, widx = self._dense
+            n = self.n_unknowns
+            mat = np.bincount(flat, weights=-self.gamma * coef * M.ravel()[widx], minlength=n * n)
+            mat = mat.reshape(n, n)
+            mat[np.diag_indices_from(mat)] += 1.0
+            lu = scipy.linalg.lu_factor(mat, check_finite=False)
+            return (
+                lambda b: scipy.linalg.lu_solve(lu, b, check_finite=False),
+                lambda b: scipy.linalg.lu_solve(lu, b, trans=1, check_finite=False),
+            )
+        if self.solver == "iterative":
+            w = M[self._j_rep]
+            return (
+                lambda b: _sparse_solve(self._operator(w), b, "iterative"),
+                lambda b: _sparse_solve(self._operator_transposed(w), b, "iterative"),
+            )
+        with _one_blas_thread():
+            lu = scipy.sparse.linalg.splu(self._system.matrix(M.ravel()).tocsc(), permc_spec="COLAMD")
+        return lu.solve, lambda b: lu.solve(b, trans="T")
+
+    def _operator_transposed(self, w: np.ndarray) -> scipy.sparse.linalg.LinearOperator:
+        """``(I - gamma K)^T`` for weights ``w[j, u']`` (n, A): the adjoint of :meth:`_operator`."""
+        n, A, S, js = self.n_unknowns, self.n_actions, self.n_states, self._j_state
+        gw = -self.gamma * np.ascontiguousarray(w.T)  # (A, n)
+        P_big_t = self._P_big.T.tocsr()
+
+        def matvec(z):
+            z = np.ravel(z)
+            # K^T z = P_big^T (scatter of gw[u', j] z_j onto (u', state(j)))
+            Y = np.stack([np.bincount(js, weights=gw[u] * z, minlength=S) for u in range(A)])
+            return z + P_big_t @ Y.ravel()
+
+        op = scipy.sparse.linalg.LinearOperator((n, n), matvec=matvec, dtype=np.float64)
+        op.diag = 1.0 + np.einsum("uj,uj->j", gw, self._pdiag[:, js] * self._self_loop)
+        return op

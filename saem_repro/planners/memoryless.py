@@ -33,6 +33,13 @@ adjoint ``y = (I - gamma K)^{-T} d``.
 
       dV/dpi[o, a] = sum_s start(s) Z0[s, o] W(s, a) + sum_{u, s} y(u, s) O[u, s, o] W(s, a).
 
+A model without dense views (:attr:`TabularModel.has_dense_view`) is differentiated on its
+sparse matrices by
+:meth:`saem_repro.evaluation.memoryless_sparse.SparseMemorylessEvaluator.value_and_gradient`
+(the same adjoint algebra on the evaluator's merged unknowns, one sparse LU of
+``I - gamma K`` per evaluation, solved with it and its transpose); ``reduction`` is then
+``"sparse"`` (``"mdp"`` for an MDP).
+
 Softmax chain rule: ``dV/dtheta[o, a] = pi[o, a] (G[o, a] - sum_b pi[o, b] G[o, b])``.
 """
 
@@ -46,8 +53,9 @@ import scipy.optimize
 
 from saem_repro.errors import check_int
 from saem_repro.evaluation.mdp_value import expected_reward_table
+from saem_repro.evaluation.memoryless_sparse import SparseMemorylessEvaluator
 from saem_repro.evaluation.memoryless_value import MemorylessEvaluator
-from saem_repro.models.tabular import TabularModel
+from saem_repro.models.tabular import TabularModel, require_discounted
 from saem_repro.policies.tabular import check_memoryless_policy
 
 __all__ = [
@@ -76,9 +84,17 @@ class MemorylessGradient:
 
     def __init__(self, model: TabularModel, rewards=None):
         self.model = model
-        self.reduction = MemorylessEvaluator(model, rewards).reduction
         self.gamma = model.discount
         self._r = expected_reward_table(model, rewards)  # (S, A)
+        self._sparse = None
+        if not model.has_dense_view:
+            require_discounted(model, "the memoryless gradient")
+            self.reduction = "sparse" if model.is_pomdp else "mdp"
+            self._sparse = SparseMemorylessEvaluator(
+                model.transition_blocks(), model.observation_blocks(), self._r, model.start, self.gamma
+            )
+            return
+        self.reduction = MemorylessEvaluator(model, rewards).reduction
         self._P = np.array(model.P)  # (A, S, S)
         self._start = np.array(model.start)
         S, A = model.n_states, model.n_actions
@@ -102,6 +118,8 @@ class MemorylessGradient:
         return self._value_and_gradient(np.asarray(pi, dtype=np.float64))[0]
 
     def _value_and_gradient(self, pi: np.ndarray) -> tuple[float, np.ndarray]:
+        if self._sparse is not None:
+            return self._sparse.table_value_and_gradient(pi)
         gamma, P, r = self.gamma, self._P, self._r
         S, A = self.model.n_states, self.model.n_actions
         if self.reduction in ("mdp", "state"):
