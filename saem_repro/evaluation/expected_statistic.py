@@ -37,7 +37,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse
 
+from saem_repro.errors import ModelError
+from saem_repro.models import sparse
+from saem_repro.models.sparse import dense_bytes, format_bytes
 from saem_repro.models.tabular import TabularModel
 
 
@@ -93,7 +97,12 @@ def expected_statistic(
     Parameters mirror :class:`saem_repro.sampling.sampler.SaemSampler` (``delta`` defaults to the
     model's discount; ``horizon`` is required for ``"finite"``). Each time step costs
     ``O(n_states * n_inputs * A * (n_states + n_inputs + A))`` dense operations (well
-    under a millisecond for Hallway, whose ``t_max`` is about 500 at ``tol = 1e-10``).
+    under a millisecond for Hallway, whose ``t_max`` is about 500 at ``tol = 1e-10``); a
+    model without dense views takes the sparse blocks, ``O(nnz(P) * n_inputs * A)`` per
+    step for the transition. The marker tensor ``(S, n_inputs, n_inputs * A)`` is
+    intrinsically dense (for an MDP ``n_inputs = S``); beyond
+    :data:`~saem_repro.models.sparse.DENSE_VIEW_MAX_BYTES` the function stops with a
+    one-line :class:`~saem_repro.errors.ModelError`.
     """
     gamma = float(model.discount)
     delta = gamma if delta is None else float(delta)
@@ -108,21 +117,22 @@ def expected_statistic(
     nI = model.n_policy_inputs
     if pi.shape != (nI, A):
         raise ValueError(f"policy: expected shape {(nI, A)}, got {pi.shape}")
-    P = model.P
-    if model.is_pomdp:
-        O = model.O  # (A, S', O)
-        Z0 = model.initial_observation
-    else:
-        O = np.broadcast_to(np.eye(nS), (A, nS, nS))
-        Z0 = np.eye(nS)
-    r01 = np.einsum("ast,ast->sa", P, model.scaled_rewards())  # expected r_t given (s_t, u_t)
-
     IA = nI * A
+    # The marker tensor and its two intermediates are (S, n_inputs, n_inputs * A) each.
+    need = dense_bytes(nS, nI, IA)
+    if need > sparse.DENSE_VIEW_MAX_BYTES:
+        raise ModelError(
+            f"expected_statistic: the marker tensor (states, inputs, inputs*actions) = {(nS, nI, IA)} "
+            f"needs {format_bytes(need)} (limit {format_bytes(sparse.DENSE_VIEW_MAX_BYTES)}); "
+            "the exact E-step is intrinsically dense in it"
+        )
+    Z0 = model.initial_observation if model.is_pomdp else np.eye(nS)
+    step = _DenseStep(model) if model.has_dense_view else _SparseStep(model)
+    r01 = step.r01  # (S, A): expected r_t given (s_t, u_t)
+
     alpha = model.start[:, None] * Z0  # (S, O): law of (s_t, o_t)
     M = np.zeros((nS, nI, IA))  # marker tensor, (x, u) flattened
     W = r01 @ pi.T  # W[s, o] = sum_v pi[o, v] r01[s, v]
-    P_T = P.transpose(0, 2, 1)  # (A, S', S)
-    O_T = O.transpose(1, 2, 0)  # (S', O, A)
     S_exp = np.zeros(IA)
     for t in range(len(coef)):
         J = alpha[:, :, None] * pi[None, :, :]  # (S, O, A): law of (s_t, o_t, u_t)
@@ -134,9 +144,62 @@ def expected_statistic(
         Nv = N.reshape(nS, A, nI, A)
         for v in range(A):
             Nv[:, v, :, v] += J[:, :, v]
-        # s_{t+1} ~ P[v, s, :], then o_{t+1} ~ O[v, s_{t+1}, :].
-        N2 = np.matmul(P_T, N.transpose(1, 0, 2))  # (A, S', IA)
-        M = np.matmul(O_T, N2.transpose(1, 0, 2))  # (S', O, IA)
-        mass = np.matmul(P_T, J.sum(axis=1).T[:, :, None])[:, :, 0]  # (A, S'): law of (u_t, s_{t+1})
-        alpha = np.einsum("tov,vt->to", O_T, mass)
+        M, alpha = step(N, J.sum(axis=1))
     return ExpectedStatistic(S=S_exp.reshape(nI, A), truncation_bound=float(bound), t_max=len(coef) - 1)
+
+
+class _DenseStep:
+    """One transition of the recursion on the dense views ``P`` (A, S, S) and ``O``."""
+
+    def __init__(self, model: TabularModel) -> None:
+        nS, A = model.n_states, model.n_actions
+        P = model.P
+        O = model.O if model.is_pomdp else np.broadcast_to(np.eye(nS), (A, nS, nS))
+        self.r01 = np.einsum("ast,ast->sa", P, model.scaled_rewards())
+        self._P_T = P.transpose(0, 2, 1)  # (A, S', S)
+        self._O_T = O.transpose(1, 2, 0)  # (S', O, A)
+
+    def __call__(self, N: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(M_{t+1}, alpha_{t+1})`` from the marker ``N`` (S, A, IA) after ``u_t`` and the
+        law ``q[s, v]`` (S, A) of ``(s_t, u_t)``."""
+        # s_{t+1} ~ P[v, s, :], then o_{t+1} ~ O[v, s_{t+1}, :].
+        N2 = np.matmul(self._P_T, N.transpose(1, 0, 2))  # (A, S', IA)
+        M = np.matmul(self._O_T, N2.transpose(1, 0, 2))  # (S', O, IA)
+        mass = np.matmul(self._P_T, q.T[:, :, None])[:, :, 0]  # (A, S'): law of (u_t, s_{t+1})
+        return M, np.einsum("tov,vt->to", self._O_T, mass)
+
+
+class _SparseStep:
+    """:class:`_DenseStep` on the sparse blocks ``P[v]`` and ``O[v]`` (models without dense views).
+
+    ``M_{t+1}[s', o, :] = sum_v O[v, s', o] (P[v]^T N[:, v, :])[s', :]``: ``A`` sparse
+    products of ``nnz(P[v]) * IA`` operations each, no ``(A, S, S)`` array.
+    """
+
+    def __init__(self, model: TabularModel) -> None:
+        nS, A = model.n_states, model.n_actions
+        t = model.transitions
+        rewarded = scipy.sparse.csr_array(
+            (t.data * model.scaled_transition_rewards(), t.indices, t.indptr), shape=t.shape
+        )
+        self.r01 = np.asarray(rewarded.sum(axis=1)).reshape(A, nS).T
+        self._P_T = [p.T.tocsr() for p in model.transition_blocks()]
+        blocks = model.observation_blocks()
+        # O[v] as dense (S', n_inputs) rows: no larger than one slice of the marker tensor
+        self._O = None if blocks is None else [b.toarray() for b in blocks]
+
+    def __call__(self, N: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`_DenseStep.__call__`."""
+        nS, A, IA = N.shape
+        nI = IA // A
+        M, alpha, diag = np.zeros((nS, nI, IA)), np.zeros((nS, nI)), np.arange(nS)
+        for v, p_t in enumerate(self._P_T):
+            N2 = p_t @ N[:, v, :]  # (S', IA)
+            mass = p_t @ q[:, v]  # (S',)
+            if self._O is None:  # an MDP observes the state: o_{t+1} = s_{t+1}
+                M[diag, diag, :] += N2
+                alpha[diag, diag] += mass
+            else:
+                M += self._O[v][:, :, None] * N2[:, None, :]
+                alpha += self._O[v] * mass[:, None]
+        return M, alpha

@@ -38,6 +38,10 @@ DIRECT_MAX_FILL = 1_000_000
 #: case and far below it in practice (checked against SuperLU in the tests).
 ITERATIVE_RTOL = 1e-13
 SOLVERS = ("auto", "dense", "direct", "iterative")
+#: Corrections BiCGSTAB may add (solving ``A dx = b - A x``) when its final true residual
+#: misses the tolerance its recursive residual reached; a solve that meets it on the first
+#: pass is unchanged.
+REFINEMENTS = 2
 
 
 def envelope(pattern: scipy.sparse.spmatrix) -> int:
@@ -163,6 +167,15 @@ def _sparse_solve(A, b: np.ndarray, solver: str) -> np.ndarray:
         x, info = scipy.sparse.linalg.bicgstab(A, b, rtol=ITERATIVE_RTOL, atol=0.0, maxiter=5000, M=prec)
         bnorm = float(np.linalg.norm(b))
         res = float(np.linalg.norm(b - A @ x))
+        for _ in range(REFINEMENTS):
+            if info != 0 or res <= 10 * ITERATIVE_RTOL * max(bnorm, 1e-300):
+                break
+            # BiCGSTAB's recursive residual drifted from the true one: solve for the correction.
+            dx, info = scipy.sparse.linalg.bicgstab(
+                A, b - A @ x, rtol=ITERATIVE_RTOL * bnorm / res, atol=0.0, maxiter=5000, M=prec
+            )
+            x = x + dx
+            res = float(np.linalg.norm(b - A @ x))
     if info != 0 or res > 10 * ITERATIVE_RTOL * max(bnorm, 1e-300):
         raise RuntimeError(
             f"BiCGSTAB did not reach the residual tolerance {ITERATIVE_RTOL:g} "

@@ -79,10 +79,12 @@ class MemorylessGradient:
 
     ``reduction`` is chosen as in :class:`MemorylessEvaluator` (``"mdp"``, ``"state"`` or
     ``"state_action"``); ``rewards`` optionally replaces ``model.R``. Policies have shape
-    ``(model.n_policy_inputs, model.n_actions)``.
+    ``(model.n_policy_inputs, model.n_actions)``. ``solver`` (``"auto"``, ``"dense"``,
+    ``"direct"``, ``"iterative"``) is the sparse path's linear solver
+    (:class:`SparseMemorylessEvaluator`); a model with dense views uses dense LU.
     """
 
-    def __init__(self, model: TabularModel, rewards=None):
+    def __init__(self, model: TabularModel, rewards=None, solver: str = "auto"):
         self.model = model
         self.gamma = model.discount
         self._r = expected_reward_table(model, rewards)  # (S, A)
@@ -91,7 +93,12 @@ class MemorylessGradient:
             require_discounted(model, "the memoryless gradient")
             self.reduction = "sparse" if model.is_pomdp else "mdp"
             self._sparse = SparseMemorylessEvaluator(
-                model.transition_blocks(), model.observation_blocks(), self._r, model.start, self.gamma
+                model.transition_blocks(),
+                model.observation_blocks(),
+                self._r,
+                model.start,
+                self.gamma,
+                solver,
             )
             return
         self.reduction = MemorylessEvaluator(model, rewards).reduction
