@@ -262,3 +262,64 @@ def test_bad_policy_and_sizes_are_rejected(hallway):
         mixture_likelihood_mc(chain(), chain().uniform_policy(), 0.995, 0, seed=0)
     with pytest.raises(ValueError, match="tol"):
         mixture_likelihood_exact(chain(), chain().uniform_policy(), 0.995, tol=0.0)
+
+
+def test_csr_sampling_tables_equal_the_dense_ones(hallway):
+    """The Monte Carlo sampler's inverse-CDF tables built from the CSR non-zeros are the
+    dense construction's, entry for entry (so the Monte Carlo column is unchanged)."""
+    from saem_repro.analysis.theorem1 import _csr_cumulative, _sparse_cumulative
+
+    for model in (hallway, random_model(4, n_obs=3), chain()):
+        A = model.n_actions
+        pairs = [(model.transitions, model.P)] + ([(model.observations, model.O)] if model.is_pomdp else [])
+        for csr, dense in pairs:
+            got, want = _csr_cumulative(csr, A), _sparse_cumulative(dense)
+            np.testing.assert_array_equal(got[0], want[0])
+            np.testing.assert_array_equal(got[1], want[1])
+
+
+def test_theorem1_without_dense_views_agrees(hallway, monkeypatch):
+    """The exact likelihoods, the value and the Monte Carlo estimate on the same model with
+    and without its dense views; the table's identities hold on the sparse path."""
+    from saem_repro.models import sparse, tabular
+
+    pol = random_policy(hallway, 3)
+    d = 0.97
+    dense = (
+        mixture_likelihood_exact(hallway, pol, d).value,
+        original_likelihood_exact(hallway, pol).value,
+        mixture_likelihood_mc(hallway, pol, d, 20_000, seed=5),
+    )
+    df_dense = theorem1_table(hallway, {"p": pol}, deltas=[d], n_mc=2000, seed=0)
+    for mod in (tabular, sparse):
+        monkeypatch.setattr(mod, "DENSE_VIEW_MAX_BYTES", 0)
+    assert not hallway.has_dense_view
+    with pytest.raises(tabular.ModelError, match="model.P"):
+        _ = hallway.P
+    assert mixture_likelihood_exact(hallway, pol, d).value == pytest.approx(dense[0], rel=1e-10)
+    assert original_likelihood_exact(hallway, pol).value == pytest.approx(dense[1], rel=1e-10)
+    assert mixture_likelihood_mc(hallway, pol, d, 20_000, seed=5) == dense[2]  # same tables, same draws
+    df = theorem1_table(hallway, {"p": pol}, deltas=[d], n_mc=2000, seed=0)
+    assert df["ratio_error"].iloc[0] <= 1e-10 and df["original_identity_error"].iloc[0] <= 1e-10
+    for col in ("value", "likelihood_exact", "original_likelihood"):
+        assert df[col].iloc[0] == pytest.approx(df_dense[col].iloc[0], rel=1e-10)
+    assert df["likelihood_mc"].iloc[0] == df_dense["likelihood_mc"].iloc[0]
+
+
+def test_theorem1_on_a_model_beyond_the_dense_view_limit(monkeypatch):
+    """Grid navigation with its dense ``P`` (82 MB) over a lowered limit: the exact
+    likelihood / value ratio is ``1 - gamma/delta`` and the Monte Carlo estimate lies within
+    ``Z`` standard errors of the exact likelihood."""
+    from saem_repro.models import sparse, tabular
+    from saem_repro.models.registry import load_env
+
+    model = load_env("gridnav:40")
+    for mod in (tabular, sparse):
+        monkeypatch.setattr(mod, "DENSE_VIEW_MAX_BYTES", 20_000_000)
+    assert not model.has_dense_view
+    pol = random_policy(model, 1)
+    df = theorem1_table(model, {"p": pol}, deltas=[0.97], n_mc=200_000, seed=0)
+    row = df.iloc[0]
+    assert row["ratio_error"] <= 1e-10 and row["original_identity_error"] <= 1e-10
+    p = row["likelihood_exact"]
+    assert abs(row["likelihood_mc"] - p) <= Z * np.sqrt(p * (1 - p) / row["n_mc"])

@@ -38,6 +38,7 @@ __all__ = [
     "LikelihoodResult",
     "MCResult",
     "check_delta",
+    "scaled_rewards",
     "truncation_horizon",
     "mixture_likelihood_exact",
     "original_likelihood_exact",
@@ -69,6 +70,12 @@ class MCResult(NamedTuple):
     n_samples: int
     n_hits: int
     confidence: float
+
+
+def scaled_rewards(model: TabularModel) -> np.ndarray:
+    """The rewards mapped into [0, 1]: ``model.scaled_rewards()`` (A, S, S) for a model with
+    dense views, else one per transition non-zero, ``model.scaled_transition_rewards()``."""
+    return model.scaled_rewards() if model.has_dense_view else model.scaled_transition_rewards()
 
 
 def check_delta(model: TabularModel, delta) -> float:
@@ -108,7 +115,7 @@ def mixture_likelihood_exact(
     d = check_delta(model, delta)
     gamma = model.discount
     t_max = truncation_horizon(d, tol)
-    E = expected_rewards(model, policy, t_max, rewards=model.scaled_rewards())
+    E = expected_rewards(model, policy, t_max, rewards=scaled_rewards(model))
     steps = np.arange(t_max + 1)
     a = (1.0 - d) * d**steps
     b = (1.0 - gamma / d) * (gamma / d) ** steps
@@ -123,7 +130,7 @@ def original_likelihood_exact(model: TabularModel, policy, tol: float = 1e-13) -
     ``V(pi) = p(R=1) / (1 - gamma)``."""
     gamma = model.discount
     t_max = truncation_horizon(gamma, tol)
-    E = expected_rewards(model, policy, t_max, rewards=model.scaled_rewards())
+    E = expected_rewards(model, policy, t_max, rewards=scaled_rewards(model))
     p_T = (1.0 - gamma) * gamma ** np.arange(t_max + 1)
     return LikelihoodResult(float(p_T @ E), float(gamma ** (t_max + 1)), t_max)
 
@@ -164,6 +171,43 @@ def _sparse_cumulative(p) -> tuple[np.ndarray, np.ndarray]:
         cum[i, nz.size - 1 :] = 1.0
     shape = p.shape[:-1] + (width,)
     return np.ascontiguousarray(index.reshape(shape)), np.ascontiguousarray(cum.reshape(shape))
+
+
+def _csr_cumulative(matrix, n_actions: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_sparse_cumulative` of the dense ``(A, S, K)`` blocks of a canonical CSR
+    ``(A*S, K)`` matrix (``model.transitions``, ``model.observations``), from its non-zeros:
+    the same tables entry for entry (the support is the stored entries, the cumulative sums
+    run in the same order), without the dense array."""
+    indptr, indices = matrix.indptr, matrix.indices
+    n = matrix.shape[0]
+    counts = np.diff(indptr)
+    width = max(1, int(counts.max()))
+    index = np.zeros((n, width), dtype=np.int64)
+    cum = np.ones((n, width))
+    rows = np.repeat(np.arange(n), counts)
+    pos = np.arange(indices.size) - np.repeat(indptr[:-1], counts)
+    index[rows, pos] = indices
+    cum[rows, pos] = _segment_cumsum(np.asarray(matrix.data, dtype=np.float64), indptr)
+    k = np.arange(width)[None, :]
+    full = counts[:, None] > 0
+    last = indices[np.maximum(indptr[1:] - 1, 0)] if indices.size else np.zeros(n, np.int64)
+    index = np.where(full & (k >= counts[:, None]), last[:, None], index)
+    cum[full & (k >= counts[:, None] - 1)] = 1.0
+    shape = (n_actions, n // n_actions, width)
+    return np.ascontiguousarray(index.reshape(shape)), np.ascontiguousarray(cum.reshape(shape))
+
+
+@numba.njit(cache=True)
+def _segment_cumsum(data, indptr):
+    """Running sums of ``data`` within each row ``indptr[i]:indptr[i+1]`` (in order, as
+    ``np.cumsum`` of the row)."""
+    out = np.empty_like(data)
+    for i in range(indptr.size - 1):
+        acc = 0.0
+        for j in range(indptr[i], indptr[i + 1]):
+            acc += data[j]
+            out[j] = acc
+    return out
 
 
 @numba.njit(cache=True, inline="always")
@@ -230,11 +274,18 @@ def mixture_likelihood_mc(
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
     seed32 = int(ss.generate_state(1, dtype=np.uint32)[0])
     gamma = model.discount
-    r01 = np.ascontiguousarray(expected_reward_table(model, model.scaled_rewards()))
+    r01 = np.ascontiguousarray(expected_reward_table(model, scaled_rewards(model)))
     observe = model.is_pomdp
-    O = _sparse_cumulative(model.O) if observe else _sparse_cumulative(np.ones((1, 1, 1)))
+    A = model.n_actions
+    O = _csr_cumulative(model.observations, A) if observe else _sparse_cumulative(np.ones((1, 1, 1)))
     z0 = _sparse_cumulative(model.initial_observation) if observe else _sparse_cumulative(np.ones((1, 1)))
-    tables = (_sparse_cumulative(model.start), z0, _sparse_cumulative(pi), _sparse_cumulative(model.P), O)
+    tables = (
+        _sparse_cumulative(model.start),
+        z0,
+        _sparse_cumulative(pi),
+        _csr_cumulative(model.transitions, A),
+        O,
+    )
     hits = int(_mc_hits(n, seed32, math.log(d), math.log(gamma / d), *tables, r01, observe))
     lo, hi = wilson_interval(hits, n, confidence)
     return MCResult(hits / n, lo, hi, n, hits, confidence)
@@ -322,7 +373,7 @@ def theorem1_table(
     """
     deltas = [check_delta(model, d) for d in deltas]
     gamma = model.discount
-    scaled = model.scaled_rewards()
+    scaled = scaled_rewards(model)
     rows = []
     k = 0
     for name, pol in policies.items():

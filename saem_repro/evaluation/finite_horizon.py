@@ -11,6 +11,8 @@ import numpy as np
 import scipy.sparse
 
 from saem_repro.evaluation.mdp_value import expected_reward_table
+from saem_repro.models import sparse
+from saem_repro.models.sparse import dense_bytes
 from saem_repro.models.tabular import TabularModel
 from saem_repro.policies.tabular import check_memoryless_policy, check_state_policy
 
@@ -33,6 +35,9 @@ def expected_rewards(model: TabularModel, policy, horizon: int, rewards=None) ->
     horizon = int(horizon)
     if horizon < 0:
         raise ValueError(f"horizon: must be >= 0, got {horizon}")
+    if not model.has_dense_view:
+        # the same propagation on the sparse blocks P[u]
+        return FiniteHorizonEvaluator(model, horizon, rewards).expected_rewards(policy)
     r = expected_reward_table(model, rewards)
     P = model.P
     out = np.empty(horizon + 1)
@@ -72,8 +77,9 @@ class FiniteHorizonEvaluator:
     model : TabularModel
     horizon : int
         ``H >= 0``; ``H + 1`` rewards ``r_0 .. r_H`` are summed.
-    rewards : array (A, S, S), optional
-        Replaces ``model.R`` (default: original units).
+    rewards : array (A, S, S) or (nnz,), optional
+        Replaces ``model.R`` (default: original units); see
+        :func:`~saem_repro.evaluation.mdp_value.expected_reward_table`.
     """
 
     def __init__(self, model: TabularModel, horizon: int, rewards=None) -> None:
@@ -83,7 +89,12 @@ class FiniteHorizonEvaluator:
         self.horizon = int(horizon)
         self._r = expected_reward_table(model, rewards)  # (S, A)
         self._P = [scipy.sparse.csr_matrix(block) for block in model.transition_blocks()]
-        self._O = None if model.O is None else np.array(model.O)
+        # O[u] (S, N) as dense rows (CSR beyond the view limit): no (A, S, N) view needed
+        blocks = model.observation_blocks()
+        small = blocks is not None and dense_bytes(model.n_actions, model.n_states, model.n_observations) <= (
+            sparse.DENSE_VIEW_MAX_BYTES
+        )
+        self._O = None if blocks is None else [b.toarray() if small else b for b in blocks]
 
     def expected_rewards(self, policy) -> np.ndarray:
         """``E[r_t; pi]`` for ``t = 0..H``, shape ``(H + 1,)``."""
@@ -103,12 +114,19 @@ class FiniteHorizonEvaluator:
             q = d @ pi
             out[t] = np.einsum("su,su->", q, r)
             # d(s',o') = sum_u (q[:, u] P[u])(s') O[u, s', o']
-            d = sum((self._P[u].T @ q[:, u])[:, None] * self._O[u] for u in range(model.n_actions))
+            d = sum(_scale_rows(self._O[u], self._P[u].T @ q[:, u]) for u in range(model.n_actions))
         return out
 
     def value(self, policy) -> float:
         """``V_H(pi) = sum_{t=0}^{H} E[r_t; pi]``."""
         return float(self.expected_rewards(policy).sum())
+
+
+def _scale_rows(O_u, v: np.ndarray) -> np.ndarray:
+    """``v[:, None] * O_u`` as a dense (S, N) array, for a dense or CSR ``O_u``."""
+    if scipy.sparse.issparse(O_u):
+        return O_u.multiply(v[:, None]).toarray()
+    return v[:, None] * O_u
 
 
 def finite_horizon_value(model: TabularModel, policy, horizon: int, rewards=None) -> float:

@@ -21,15 +21,35 @@ __all__ = ["expected_reward_table", "mdp_solve", "mdp_policy_value", "mdp_policy
 
 
 def expected_reward_table(model: TabularModel, rewards=None) -> np.ndarray:
-    """``r[s, a] = sum_s2 P[a, s, s2] R[a, s, s2]`` for ``rewards`` (default ``model.R``)."""
+    """``r[s, a] = sum_s2 P[a, s, s2] R[a, s, s2]`` for ``rewards`` (default ``model.R``).
+
+    ``rewards`` is either an (A, S, S) array like ``model.R`` (models with dense views) or
+    one reward per non-zero of ``model.transitions``, shape (nnz,), like
+    ``model.scaled_transition_rewards()`` (any model).
+    """
     if rewards is None:
         return np.array(model.r)
+    if np.ndim(rewards) == 1:
+        return _sparse_reward_table(model, rewards)
     if not model.has_dense_view:
         raise ModelError(
             f"rewards: replacing the rewards of a model without dense views ({model.n_states} states) "
             "is not supported; its own rewards (rewards=None) are"
         )
     return np.einsum("ast,ast->sa", model.P, check_rewards(model, rewards))
+
+
+def _sparse_reward_table(model: TabularModel, rewards) -> np.ndarray:
+    """:func:`expected_reward_table` for rewards aligned with ``model.transitions.data`` (nnz,)."""
+    t = model.transitions
+    vals = np.asarray(rewards, dtype=np.float64)
+    if vals.shape != (t.nnz,):
+        raise ModelError(f"rewards: expected one per transition non-zero, shape ({t.nnz},), got {vals.shape}")
+    if not np.all(np.isfinite(vals)):
+        raise ModelError("rewards: contains non-finite values")
+    A, S = model.n_actions, model.n_states
+    rows = np.repeat(np.arange(A * S), np.diff(t.indptr))
+    return np.bincount(rows, weights=t.data * vals, minlength=A * S).reshape(A, S).T.copy()
 
 
 def mdp_solve(P: np.ndarray, r: np.ndarray, gamma: float, policy: np.ndarray) -> np.ndarray:
