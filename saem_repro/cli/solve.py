@@ -28,7 +28,8 @@ def add_parser(sub) -> None:
         "--seconds",
         type=real_type("--seconds", low=0.0, low_open=True, high=1e6),
         default=None,
-        help="time budget: no stage starts after it (default: none; the stage count then depends on the machine)",
+        help="time budget: no stage starts after it, the upper bound's sweeps stop at it, and the "
+        "simulation gets a quarter of it more (default: none; the stage count then depends on the machine)",
     )
     int_option(
         solve,
@@ -42,6 +43,11 @@ def add_parser(sub) -> None:
     int_option(solve, "--episodes", 2, 10**9, default=10_000, help="simulated episodes per row")
     int_option(solve, "--seed", 0, 2**63 - 1, default=0, help="seeds beliefs, stage orders, simulation")
     solve.add_argument("--out", required=True, help="output directory")
+
+
+#: The greedy simulation's budget with ``--seconds``, as a fraction of it (shared by the
+#: two start conventions); rows then report the episodes that fit and their interval.
+SIMULATION_SHARE = 0.25
 
 
 def command(args: argparse.Namespace) -> None:
@@ -58,7 +64,9 @@ def command(args: argparse.Namespace) -> None:
     result = ps.perseus(
         model, seconds=args.seconds, stages=args.stages, n_beliefs=args.beliefs, seed=args.seed
     )
-    table = ps.solve_table(model, result, n_episodes=args.episodes, seed=args.seed)
+    # the simulation gets its own share of the budget (not binding on the paper's models)
+    sim_seconds = None if args.seconds is None else SIMULATION_SHARE * args.seconds
+    table = ps.solve_table(model, result, n_episodes=args.episodes, seed=args.seed, seconds=sim_seconds)
     ps.write_solution(
         out, {"solve.csv": table, "alpha.csv": ps.alpha_table(model, result), "trace.csv": result.trace}
     )

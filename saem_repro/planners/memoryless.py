@@ -187,6 +187,7 @@ def best_stochastic_memoryless(
     scale: float = 1.0,
     max_iter: int = 2000,
     rewards=None,
+    solver: str = "auto",
 ) -> StochasticSearch:
     """Best stochastic memoryless policy by exact-gradient ascent from random restarts.
 
@@ -196,9 +197,10 @@ def best_stochastic_memoryless(
     The optimum may lie on the boundary of the simplex (``theta`` then grows without
     bound); L-BFGS stops on its gradient tolerance with the value within rounding of the
     supremum along that path. Returns every restart's final value (exact, re-evaluated).
+    ``solver`` is the sparse path's linear solver (:class:`MemorylessGradient`).
     """
     n_restarts = check_int("n_restarts", n_restarts, low=1)
-    grad = MemorylessGradient(model, rewards)
+    grad = MemorylessGradient(model, rewards, solver)
     shape = (model.n_policy_inputs, model.n_actions)
 
     def objective(flat):

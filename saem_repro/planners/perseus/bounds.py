@@ -192,14 +192,15 @@ def _corner_gap(b, supp, ns, corner, value):
 
 
 @njit(cache=True)
-def _sawtooth_sweeps(pts, pt_ptr, pt_idx, values, corner, fib_q, max_sweeps, tol, model):
+def _sawtooth_sweeps(pts, pt_ptr, pt_idx, values, corner, fib_q, max_sweeps, tol, model, k_lo, k_hi):
     """Gauss-Seidel upper-bound backups at the points (HSVI-style sawtooth, Hauskrecht 2000):
     ``v_k <- min(v_k, max_a [r(b_k,a) + gamma sum_o P(o|b_k,a) UB(tau(b_k,a,o))])``. Every
     update keeps ``v_k >= V*(b_k)`` because the backup of an upper bound is one.
 
     The points are the ``S`` corners ``e_s`` (implicit: ``values[:S]``), then the rows of
-    ``pts`` (``values[S:]``), swept in that order. ``model`` is
-    :attr:`SparseModel.kernel_args`."""
+    ``pts`` (``values[S:]``), swept in that order; only points ``k_lo .. k_hi - 1`` are
+    backed up (consecutive ranges make one sweep in pieces, the same numbers as one call).
+    ``model`` is :attr:`SparseModel.kernel_args`."""
     S = model[0]
     n_obs = model[2]
     n_pts = pts.shape[0]
@@ -227,7 +228,7 @@ def _sawtooth_sweeps(pts, pt_ptr, pt_idx, values, corner, fib_q, max_sweeps, tol
     sweeps = 0
     while sweeps < max_sweeps:
         delta = 0.0
-        for k in range(S + n_pts):
+        for k in range(k_lo, k_hi):
             if k < S:
                 unit[k] = 1.0
                 unit_supp[0] = k
@@ -296,7 +297,9 @@ def _sawtooth_run(sm: SparseModel, points, Q, max_sweeps: int, deadline=None, to
     ``(values (S + k,), corner (S,))``, corners first. After each sweep the corner values
     become the backed-up ones (they bound every belief through the interpolation). Stops
     after ``max_sweeps``, at convergence (no value moved by more than ``tol`` relative) or
-    after ``deadline`` (``time.perf_counter``; one sweep at least)."""
+    at ``deadline`` (``time.perf_counter``): no sweep starts when the last one's duration
+    would carry it past the deadline, and a sweep still running at the deadline stops
+    between pieces (:func:`_sweep`) -- the values are upper bounds after every backup."""
     corner = Q.max(axis=1)
     values = np.concatenate([corner, np.max(stacked_products(points, Q, sm.has_dense_view), axis=1)])
     ptr, idx = _csr_support(points)
@@ -307,12 +310,39 @@ def _sawtooth_run(sm: SparseModel, points, Q, max_sweeps: int, deadline=None, to
             break
         before = values.copy()
         ts = time.perf_counter()
-        _sawtooth_sweeps(points, ptr, idx, values, corner, Q, 1, 0.0, ka)
+        complete = _sweep(points, ptr, idx, values, corner, Q, ka, deadline)
         sweep_time = time.perf_counter() - ts
         corner = np.minimum(corner, values[: sm.S])
-        if np.max(before - values) <= tol * max(1.0, float(np.abs(values).max())):
+        if not complete or np.max(before - values) <= tol * max(1.0, float(np.abs(values).max())):
             break
     return values, corner
+
+
+#: First piece of a sweep under a deadline (points); pieces double while they take less
+#: than :data:`SWEEP_PIECE_SECONDS`, so the deadline is checked about that often.
+SWEEP_PIECE = 64
+SWEEP_PIECE_SECONDS = 0.5
+
+
+def _sweep(points, ptr, idx, values, corner, Q, ka, deadline) -> bool:
+    """One Gauss-Seidel sawtooth sweep over the corners and ``points``; with a
+    ``deadline`` in pieces, stopping at it (every value is an upper bound at all times).
+    Returns whether the sweep completed."""
+    n = values.size
+    if deadline is None:
+        _sawtooth_sweeps(points, ptr, idx, values, corner, Q, 1, 0.0, ka, 0, n)
+        return True
+    lo, size = 0, SWEEP_PIECE
+    while lo < n:
+        if time.perf_counter() >= deadline:
+            return False
+        hi = min(n, lo + size)
+        ts = time.perf_counter()
+        _sawtooth_sweeps(points, ptr, idx, values, corner, Q, 1, 0.0, ka, lo, hi)
+        if time.perf_counter() - ts < SWEEP_PIECE_SECONDS / 2:
+            size *= 2
+        lo = hi
+    return True
 
 
 def sawtooth_at(beliefs, points, values, corner, Q) -> np.ndarray:

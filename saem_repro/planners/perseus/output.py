@@ -8,7 +8,7 @@ import pandas as pd
 from saem_repro.errors import ArgumentError
 from saem_repro.models.tabular import TabularModel
 from saem_repro.planners.perseus.driver import PerseusResult
-from saem_repro.planners.perseus.simulate import default_horizon, simulate_greedy
+from saem_repro.planners.perseus.simulate import _simulate_returns, _summary, default_horizon
 from saem_repro.planners.perseus.sparse import CONVENTIONS
 
 #: Columns of ``solve.csv`` (one row per start convention, the project's ``o0`` first).
@@ -30,15 +30,28 @@ SOLVE_COLUMNS = (
 
 
 def solve_table(
-    model: TabularModel, result: PerseusResult, n_episodes: int = 10_000, seed: int = 0
+    model: TabularModel,
+    result: PerseusResult,
+    n_episodes: int = 10_000,
+    seed: int = 0,
+    seconds: float | None = None,
 ) -> pd.DataFrame:
-    """``solve.csv``: bounds at the start and the greedy policy simulated, per convention."""
+    """``solve.csv``: bounds at the start and the greedy policy simulated, per convention.
+
+    ``seconds`` bounds the simulation (shared equally by the conventions): a row then
+    simulates the first ``episodes <= n_episodes`` episodes that fit, at least two, and
+    its ``simulated_ci95`` is the half-width those episodes achieve. Without it (or when it
+    is not binding) every row simulates ``n_episodes``.
+    """
+    import time
+
     rows = []
     H = default_horizon(model)
-    for conv in CONVENTIONS:
-        mean, ci, trunc = simulate_greedy(
-            model, result.alphas, result.actions, n_episodes=n_episodes, seed=seed, convention=conv, horizon=H
-        )
+    t0 = time.perf_counter()
+    for i, conv in enumerate(CONVENTIONS):
+        deadline = None if seconds is None else t0 + seconds * (i + 1) / len(CONVENTIONS)
+        ret, _ = _simulate_returns(model, result.alphas, result.actions, n_episodes, seed, conv, H, deadline)
+        mean, ci, trunc = _summary(model, ret, H)
         rows.append(
             {
                 "convention": conv,
@@ -50,7 +63,7 @@ def solve_table(
                 "n_alpha": int(result.alphas.shape[0]),
                 "n_beliefs": result.n_beliefs,
                 "stages": result.stages,
-                "episodes": int(n_episodes),
+                "episodes": int(ret.size),
                 "horizon": H,
                 "truncation_bound": trunc,
                 "seed": int(seed),

@@ -7,6 +7,7 @@ in a parallel kernel whose result does not depend on the thread count.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from numba import njit, prange
@@ -192,6 +193,38 @@ def simulate_greedy(
     ``gamma^H max|R| / (1 - gamma)`` (``max|R|`` over possible transitions) is returned
     separately.
     """
+    ret, H = _simulate_returns(model, alphas, actions, n_episodes, seed, convention, horizon, None)
+    return _summary(model, ret, H)
+
+
+def _summary(model: TabularModel, ret: np.ndarray, H: int) -> tuple[float, float, float]:
+    """``(mean, 95 % half-width, truncation bound)`` of the returns ``ret`` over ``H`` steps."""
+    mean = float(np.mean(ret))
+    ci = 1.96 * float(np.std(ret, ddof=1)) / math.sqrt(ret.size)
+    # max|R| over possible transitions (the rewards on the support of P)
+    trunc = model.discount**H * float(np.abs(model.transition_rewards).max()) / (1.0 - model.discount)
+    return mean, ci, trunc
+
+
+#: Episodes of the first piece of a simulation under a deadline; pieces double while they
+#: take less than :data:`SIM_PIECE_SECONDS`.
+SIM_PIECE = 2
+SIM_PIECE_SECONDS = 0.5
+
+
+def _simulate_returns(model, alphas, actions, n_episodes, seed, convention, horizon, deadline):
+    """The discounted returns of :func:`simulate_greedy`'s episodes and the horizon.
+
+    With ``deadline`` (``time.perf_counter``) the episodes run in pieces, in order, until
+    all ``n_episodes`` are done or the next piece would start after the deadline (at
+    least two episodes); episode ``i`` is the same number either way.
+
+    Returns
+    -------
+    returns : numpy.ndarray, shape (n,)
+        ``n <= n_episodes`` (``n = n_episodes`` without a deadline).
+    horizon : int
+    """
     from saem_repro.sampling.sampler import iteration_key
 
     if convention not in CONVENTIONS:
@@ -210,8 +243,15 @@ def simulate_greedy(
     start_dense = np.where(sm.start > 0.0, sm.start, 0.0)
     sim = (*_csr(sm.start[None, :]), start_dense, sm.z_ptr, sm.z_idx, sm.z_val, sm.rewards, sm.S, sm.gamma)
     sim = sim + (sm.p_ptr, sm.p_idx, sm.p_val, sm.o_ptr, sm.o_idx, sm.o_val)
-    ret = _simulate_kernel(key, int(n_episodes), H, convention == "o0", al, acts, sim)
-    mean = float(np.mean(ret))
-    ci = 1.96 * float(np.std(ret, ddof=1)) / math.sqrt(ret.size)
-    trunc = model.discount**H * float(np.abs(sm.rewards).max()) / (1.0 - model.discount)
-    return mean, ci, trunc
+    if deadline is None:
+        return _simulate_kernel(key, int(n_episodes), H, convention == "o0", al, acts, sim), H
+    out = np.empty(int(n_episodes))
+    lo, size = 0, SIM_PIECE
+    while lo < out.size and (lo < 2 or time.perf_counter() < deadline):
+        hi = min(out.size, lo + size)
+        ts = time.perf_counter()
+        _simulate_block(lo, hi, key, H, convention == "o0", al, acts, sim, out)
+        if time.perf_counter() - ts < SIM_PIECE_SECONDS / 2:
+            size *= 2
+        lo = hi
+    return out[:lo], H
