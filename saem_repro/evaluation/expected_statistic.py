@@ -173,7 +173,8 @@ class _SparseStep:
     """:class:`_DenseStep` on the sparse blocks ``P[v]`` and ``O[v]`` (models without dense views).
 
     ``M_{t+1}[s', o, :] = sum_v O[v, s', o] (P[v]^T N[:, v, :])[s', :]``: ``A`` sparse
-    products of ``nnz(P[v]) * IA`` operations each, no ``(A, S, S)`` array.
+    products of ``nnz(P[v]) * IA`` operations each and ``nnz(O[v]) * IA`` for the
+    observation, no ``(A, S, S)`` array.
     """
 
     def __init__(self, model: TabularModel) -> None:
@@ -185,8 +186,14 @@ class _SparseStep:
         self.r01 = np.asarray(rewarded.sum(axis=1)).reshape(A, nS).T
         self._P_T = [p.T.tocsr() for p in model.transition_blocks()]
         blocks = model.observation_blocks()
-        # O[v] as dense (S', n_inputs) rows: no larger than one slice of the marker tensor
-        self._O = None if blocks is None else [b.toarray() for b in blocks]
+        # O[v]'s non-zeros (flat index s' * n_inputs + o, state s', value): the update
+        # touches nnz(O[v]) rows of the marker tensor, not S * n_inputs
+        self._O = None
+        if blocks is not None:
+            self._O = []
+            for b in blocks:
+                rows = np.repeat(np.arange(nS), np.diff(b.indptr))
+                self._O.append((rows * b.shape[1] + b.indices, rows, b.data))
 
     def __call__(self, N: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """As :meth:`_DenseStep.__call__`."""
@@ -200,6 +207,7 @@ class _SparseStep:
                 M[diag, diag, :] += N2
                 alpha[diag, diag] += mass
             else:
-                M += self._O[v][:, :, None] * N2[:, None, :]
-                alpha += self._O[v] * mass[:, None]
+                flat, rows, val = self._O[v]  # (s', o) pairs are distinct within O[v]
+                M.reshape(nS * nI, IA)[flat] += val[:, None] * N2[rows]
+                alpha.reshape(-1)[flat] += val * mass[rows]
         return M, alpha
