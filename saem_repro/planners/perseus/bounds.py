@@ -25,7 +25,8 @@ from saem_repro.planners.perseus.sparse import (
 
 @njit(cache=True)
 def _fib(Q, tol, max_sweeps, S, A, n_obs, gamma, r, p_ptr, p_idx, p_val, o_ptr, o_idx, o_val):
-    """Fast informed bound sweeps (Jacobi, from an upper bound): ``(Q, sweeps)``.
+    """Fast informed bound sweeps (Jacobi, from an upper bound) on ``Q`` in place:
+    ``(sweeps, converged)``.
 
     Per ``(s, a)`` only the observations reachable from ``s`` under ``a`` are touched (kept
     in ascending order): an unreachable one adds ``max_a' 0 = +0.0`` to the sum, which
@@ -74,8 +75,8 @@ def _fib(Q, tol, max_sweeps, S, A, n_obs, gamma, r, p_ptr, p_idx, p_val, o_ptr, 
         Q[:, :] = Qn
         sweeps += 1
         if delta <= tol:
-            break
-    return sweeps
+            return sweeps, True
+    return sweeps, False
 
 
 @njit(cache=True)
@@ -254,14 +255,43 @@ def _sawtooth_sweeps(pts, pt_ptr, pt_idx, values, corner, fib_q, max_sweeps, tol
 
 
 def fast_informed_bound(
-    model: TabularModel | SparseModel, tol: float = 1e-9, max_sweeps: int = 100_000
+    model: TabularModel | SparseModel, tol: float = 1e-9, max_sweeps: int = 100_000, deadline=None
 ) -> np.ndarray:
-    """The fast informed bound ``Q`` (S, A) (module docstring); ``max_a b . Q[:, a] >= V*(b)``."""
+    """The fast informed bound ``Q`` (S, A) (module docstring); ``max_a b . Q[:, a] >= V*(b)``.
+
+    The sweeps start from ``max r / (1 - gamma)`` and decrease monotonically to the bound, so
+    ``Q`` is an upper bound after every sweep: with ``deadline`` (``time.perf_counter``) the
+    sweeps run in pieces and stop at it (at least one sweep), the same numbers as
+    without it when it is not reached.
+    """
     sm = model if isinstance(model, SparseModel) else sparse_model(model)
     r_max = float(sm.r.max())
     Q = np.full((sm.S, sm.A), r_max / (1.0 - sm.gamma))
-    _fib(Q, tol, max_sweeps, *_kernel_args_no_ao(sm))
+    ka = _kernel_args_no_ao(sm)
+    if deadline is None:
+        _fib(Q, tol, max_sweeps, *ka)
+        return Q
+    run_in_pieces(lambda n: _fib(Q, tol, n, *ka)[1], max_sweeps, deadline)
     return Q
+
+
+def run_in_pieces(sweep, max_sweeps: int, deadline) -> int:
+    """Call ``sweep(n)`` (run up to ``n`` sweeps of a resumable iteration, return whether it
+    converged) in pieces of 1, 2, 4, ... sweeps (doubling while a piece takes under half
+    a second) until it converges, ``max_sweeps`` are done or ``deadline`` passes (one piece
+    at least); returns the sweeps run. Resumable means the pieces give the numbers of one
+    call with ``max_sweeps``."""
+    done, size = 0, 1
+    while done < max_sweeps:
+        n = min(size, max_sweeps - done)
+        ts = time.perf_counter()
+        converged = sweep(n)
+        done += n
+        if converged or time.perf_counter() >= deadline:
+            break
+        if time.perf_counter() - ts < 0.25:
+            size *= 2
+    return done
 
 
 def sawtooth_upper_bound(

@@ -15,6 +15,7 @@ from saem_repro.planners.perseus.beliefs import collect_beliefs, start_beliefs
 from saem_repro.planners.perseus.bounds import (
     _sawtooth_run,
     fast_informed_bound,
+    run_in_pieces,
     sawtooth_at,
     sawtooth_upper_bound,
 )
@@ -31,6 +32,11 @@ from saem_repro.planners.perseus.sparse import (
 
 #: How the gamma = 1 refusal names the solver (``require_discounted`` adds "needs gamma < 1",
 #: the model's name and the finite-horizon alternative).
+#: Share of ``seconds`` the fast informed bound may take before the stages.
+FIB_SHARE = 0.25
+#: Most Gauss-Seidel sweeps of one policy-graph evaluation.
+GRAPH_SWEEPS = 100_000
+
 SOLVER_NAME = "Perseus (an infinite-horizon point-based solver: its values and bounds are sums of gamma^t)"
 
 
@@ -125,15 +131,18 @@ def perseus(
     t0 = time.perf_counter()
     c0 = time.process_time()
     sm = sparse_model(model)
-    Q = fast_informed_bound(sm)
+    # the fast informed bound is an upper bound after every sweep: on large models it gets
+    # a share of the budget (the paper's models converge in milliseconds)
+    Q = fast_informed_bound(sm, deadline=None if seconds is None else t0 + FIB_SHARE * seconds)
     B = (
         collect_beliefs(model, n_beliefs, seed=seed, Q=Q)
         if beliefs is None
         else _check_beliefs(beliefs, sm.S)
     )
     run = _StageRun(sm, B, model, policy_iteration)
-    trace = _run_stages(run, model, np.random.default_rng([seed, 1]), stages, seconds, (t0, c0), progress)
     deadline = None if seconds is None else t0 + seconds
+    run.deadline = deadline
+    trace = _run_stages(run, model, np.random.default_rng([seed, 1]), stages, seconds, (t0, c0), progress)
     upper = _upper_at_start(model, sm, Q, np.vstack([run.extra, B[:upper_points]]), upper_sweeps, deadline)
     return PerseusResult(
         alphas=run.vecs,
@@ -195,6 +204,7 @@ class _StageRun:
         self.wits = np.zeros(self.acts.size, dtype=np.int64)
         self.ka = _kernel_args_no_ao(sm)
         self.policy_iteration = policy_iteration
+        self.deadline = None  # the policy-graph evaluation stops at it (time.perf_counter)
 
     def stage(self, order: np.ndarray) -> tuple[int, float]:
         """One Perseus stage over ``B`` in ``order``, then (with policy iteration) the union
@@ -207,9 +217,20 @@ class _StageRun:
         if self.policy_iteration:
             succ = _graph_successors(self.B, new_wit, new_act, new, *self.ka)
             W = new.copy()
-            err, _ = _evaluate_graph(
-                W, new_act, succ, 1e-9 * max(1.0, float(np.abs(new).max())), 100_000, *_graph_args(self.sm)
-            )
+            tol, ga = 1e-9 * max(1.0, float(np.abs(new).max())), _graph_args(self.sm)
+            if self.deadline is None:
+                err, _ = _evaluate_graph(W, new_act, succ, tol, GRAPH_SWEEPS, *ga)
+            else:
+                # Gauss-Seidel resumes from W: pieces give the same numbers until the
+                # deadline; err bounds the distance to the graph's values at any sweep
+                out = [np.inf]
+
+                def sweep(n):
+                    out[0], _ = _evaluate_graph(W, new_act, succ, tol, n, *ga)
+                    return out[0] <= tol
+
+                run_in_pieces(sweep, GRAPH_SWEEPS, self.deadline)
+                err = out[0]
             W -= err
             graph_err = err
             vecs, self.acts, self.wits = _prune(
