@@ -166,3 +166,29 @@ def test_gradient_on_a_model_without_dense_views(monkeypatch):
     search = best_stochastic_memoryless(model, n_restarts=2, seed=0, max_iter=50)
     assert search.best == pytest.approx(MemorylessEvaluator(model).value(search.policy), rel=1e-10)
     assert search.best > MemorylessEvaluator(model).value(model.uniform_policy())
+
+
+@pytest.mark.parametrize("kind", ["state", "state_action"])
+def test_iterative_solves_that_miss_their_tolerance_fall_back_to_the_lu(kind, monkeypatch):
+    """With an unreachable BiCGSTAB tolerance every iterative solve fails its residual
+    check; the value and the adjoint gradient then come from the SuperLU factors and equal
+    the direct solver's."""
+    from saem_repro.evaluation import linear_systems
+    from saem_repro.evaluation.memoryless_sparse import SparseMemorylessEvaluator
+
+    model = _models()[kind]
+    pi = softmax_policy(np.random.default_rng(5).standard_normal((model.n_policy_inputs, model.n_actions)))
+    args = (model.transition_blocks(), model.observation_blocks(), model.r, model.start, model.discount)
+    v_direct, g_direct = SparseMemorylessEvaluator(*args, solver="direct").value_and_gradient(pi)
+    iterative = SparseMemorylessEvaluator(*args, solver="iterative")
+    monkeypatch.setattr(linear_systems, "ITERATIVE_RTOL", 1e-300)
+    with pytest.raises(RuntimeError, match="BiCGSTAB"):
+        linear_systems._sparse_solve(
+            iterative._operator(np.full((iterative.n_unknowns, model.n_actions), 0.5)),
+            np.ones(iterative.n_unknowns),
+            "iterative",
+        )
+    v, g = iterative.value_and_gradient(pi)
+    assert v == pytest.approx(v_direct, rel=1e-12)
+    np.testing.assert_allclose(g, g_direct, rtol=1e-12, atol=1e-14)
+    assert iterative.value(pi) == pytest.approx(v_direct, rel=1e-12)

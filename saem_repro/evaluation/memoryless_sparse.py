@@ -127,6 +127,7 @@ class SparseMemorylessEvaluator:
             # Fill is estimated on the state graph: the unknowns of a state are numbered together.
             solver = choose_solver(n, nnz, sum(abs(p) for p in self._P), lift=n / S, small_dense=False)
         self.solver = solver
+        self._numbering = (n_rows, base)
         if solver == "iterative":
             self._prepare_operator()
         else:
@@ -246,8 +247,19 @@ class SparseMemorylessEvaluator:
             A[np.diag_indices_from(A)] += 1.0
             return scipy.linalg.solve(A, b, check_finite=False)
         if self.solver == "iterative":
-            return _sparse_solve(self._operator(w[self._j_rep]), b, "iterative")
-        return _sparse_solve(self._system.matrix(w.ravel()), b, "direct")
+            try:
+                return _sparse_solve(self._operator(w[self._j_rep]), b, "iterative")
+            except RuntimeError:  # BiCGSTAB missed its tolerance: the exact LU instead
+                pass
+        return _sparse_solve(self._direct_system().matrix(w.ravel()), b, "direct")
+
+    def _direct_system(self):
+        """The SuperLU system of ``solver="direct"``, built on first use when the iterative
+        solver falls back to it (a deterministic choice: BiCGSTAB's residual depends only on
+        the inputs, with one BLAS thread)."""
+        if not hasattr(self, "_system"):
+            self._prepare_matrix(*self._numbering)
+        return self._system
 
     def action_values(self, pi: np.ndarray) -> np.ndarray:
         """``W[s, u]`` (S, A) for a checked policy table ``pi`` (n_inputs, A)."""
@@ -323,14 +335,35 @@ class SparseMemorylessEvaluator:
                 lambda b: scipy.linalg.lu_solve(lu, b, trans=1, check_finite=False),
             )
         if self.solver == "iterative":
-            w = M[self._j_rep]
-            return (
-                lambda b: _sparse_solve(self._operator(w), b, "iterative"),
-                lambda b: _sparse_solve(self._operator_transposed(w), b, "iterative"),
-            )
-        with _one_blas_thread():
-            lu = scipy.sparse.linalg.splu(self._system.matrix(M.ravel()).tocsc(), permc_spec="COLAMD")
+            return self._iterative_factor(M)
+        lu = self._lu(M)
         return lu.solve, lambda b: lu.solve(b, trans="T")
+
+    def _lu(self, M: np.ndarray):
+        """SuperLU factors of ``I - gamma K`` with weights ``M``."""
+        with _one_blas_thread():
+            return scipy.sparse.linalg.splu(
+                self._direct_system().matrix(M.ravel()).tocsc(), permc_spec="COLAMD"
+            )
+
+    def _iterative_factor(self, M: np.ndarray):
+        """``(solve, solve_transposed)`` by BiCGSTAB; a solve that misses its tolerance is
+        redone with the SuperLU factors (built once, shared by both directions)."""
+        w = M[self._j_rep]
+        lu = []
+
+        def with_fallback(operator, trans):
+            def solve(b):
+                try:
+                    return _sparse_solve(operator(w), b, "iterative")
+                except RuntimeError:  # BiCGSTAB missed its tolerance: the exact LU instead
+                    if not lu:
+                        lu.append(self._lu(M))
+                    return lu[0].solve(b, trans=trans)
+
+            return solve
+
+        return with_fallback(self._operator, "N"), with_fallback(self._operator_transposed, "T")
 
     def _operator_transposed(self, w: np.ndarray) -> scipy.sparse.linalg.LinearOperator:
         """``(I - gamma K)^T`` for weights ``w[j, u']`` (n, A): the adjoint of :meth:`_operator`."""
