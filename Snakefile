@@ -45,6 +45,7 @@ include: "workflow/rules/report.smk"
 include: "workflow/rules/analysis.smk"
 include: "workflow/rules/fsc.smk"
 include: "workflow/rules/beyond.smk"
+include: "workflow/rules/deep.smk"
 
 check_resource_rules(config, [r.name for r in workflow.rules])  # a typo in resources.rules
 

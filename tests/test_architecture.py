@@ -28,6 +28,7 @@ LAYERS = {
     "workflow_config": 6,
     "gym": 6,
     "warm_jit": 7,
+    "deep_rl": 7,
     "cli": 8,
     "__main__": 9,
 }

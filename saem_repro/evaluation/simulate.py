@@ -26,6 +26,8 @@ __all__ = [
     "simulate_episodes",
     "simulate_rewards",
     "simulate_discounted_returns",
+    "simulate_agent_returns",
+    "mean_interval",
 ]
 
 
@@ -186,3 +188,52 @@ def simulate_discounted_returns(
         ret += disc * r
         disc *= gamma
     return ret
+
+
+def simulate_agent_returns(
+    model: TabularModel, act, n_episodes: int, horizon: int, rng: np.random.Generator, rewards=None
+) -> np.ndarray:
+    """``sum_{t=0}^{horizon} gamma^t r_t`` per episode (n_episodes,) for an agent with memory.
+
+    ``act(o, first)`` maps the observations ``o`` (n_episodes,) int64 and ``first``
+    (n_episodes,) bool (True at ``t = 0`` only: the episodes start together and never
+    terminate) to actions (n_episodes,); the agent keeps its own memory (e.g. an LSTM's
+    state) between calls and draws its own randomness. The world's draws come from ``rng``
+    as in :func:`simulate_discounted_returns`, whose value this is for
+    ``act = lambda o, first: pi-sample(o)``. The truncation bias is at most
+    ``gamma^(horizon+1) max|R| / (1 - gamma)``.
+    """
+    n, H = _check_run(n_episodes, horizon)
+    rng = np.random.default_rng(rng)
+    R = check_rewards(model, rewards)
+    S, A = model.n_states, model.n_actions
+    start, P = Categorical(model.start), Categorical(model.P)  # P rows a * S + s
+    s = start.sample(np.zeros(n, dtype=np.int64), rng)
+    if model.is_pomdp:
+        Z0, Obs = Categorical(model.initial_observation), Categorical(model.O)  # O rows a * S + s'
+        o = Z0.sample(s, rng)
+    else:
+        o = s
+    ret, disc = np.zeros(n), 1.0
+    first = np.ones(n, dtype=bool)
+    for _ in range(H + 1):
+        u = np.asarray(act(o, first), dtype=np.int64).reshape(n)
+        if u.min() < 0 or u.max() >= A:
+            raise ValueError(f"act: actions must lie in 0 .. {A - 1}, got {u.min()} .. {u.max()}")
+        s2 = P.sample(u * S + s, rng)
+        ret += disc * R[u, s, s2]
+        disc *= model.discount
+        s = s2
+        o = Obs.sample(u * S + s, rng) if model.is_pomdp else s
+        first = np.zeros(n, dtype=bool)
+    return ret
+
+
+def mean_interval(returns) -> tuple[float, float]:
+    """Mean of independent returns (n,) and the half-width of its 95 % normal interval,
+    ``1.96 * std(ddof=1) / sqrt(n)`` (NaN for n = 1)."""
+    x = np.asarray(returns, dtype=np.float64).ravel()
+    if x.size == 0:
+        raise ValueError("returns: expected at least one value")
+    half = 1.96 * x.std(ddof=1) / np.sqrt(x.size) if x.size > 1 else float("nan")
+    return float(x.mean()), float(half)

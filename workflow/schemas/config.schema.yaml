@@ -266,6 +266,56 @@ properties:
                   prior_until: {type: [number, "null"], exclusiveMinimum: 0, maximum: 1}
                   restarts: {type: integer, minimum: 1}
                   select_at: {type: number, exclusiveMinimum: 0, maximum: 1}
+  deep:
+    type: object
+    description: >
+      The deep target (snakemake --cores 1 deep, the optional extra .[deep]) -- PPO and
+      RecurrentPPO (Stable-Baselines3) on the package's Gymnasium environments.
+    additionalProperties: false
+    required: [seeds, train_horizon, eval_episodes, eval_horizon, envs, runs]
+    properties:
+      seeds: {type: integer, minimum: 1, description: "seeds 0 .. seeds-1"}
+      train_horizon: {type: integer, minimum: 1, description: "time limit of a training episode"}
+      eval_episodes: {type: integer, minimum: 2, description: "simulated episodes per RecurrentPPO score"}
+      eval_horizon: {type: integer, minimum: 1, description: "steps of a simulated episode"}
+      envs:
+        type: array
+        minItems: 1
+        items:
+          type: object
+          additionalProperties: false
+          required: [name, source]
+          properties:
+            name: {type: string, pattern: "^[a-z][a-z0-9]*$"}
+            source: {type: string, description: "built-in name or .pomdp path ({shared}: reference data)"}
+      runs:
+        type: array
+        minItems: 1
+        items:
+          type: object
+          additionalProperties: false
+          required: [algo, setting, checkpoints]
+          properties:
+            algo: {enum: [ppo, recurrent_ppo]}
+            setting: {type: string, pattern: "^[a-z][a-z0-9_]*$"}
+            envs: {type: array, items: {type: string}, description: "default: every env"}
+            checkpoints: {type: array, minItems: 1, items: {type: integer, minimum: 1}}
+            params:
+              type: object
+              additionalProperties: false
+              properties:
+                n_envs: {type: integer, minimum: 1}
+                learning_rate: {type: number, exclusiveMinimum: 0}
+                n_steps: {type: integer, minimum: 2}
+                batch_size: {type: integer, minimum: 2}
+                n_epochs: {type: integer, minimum: 1}
+                gae_lambda: {type: number, minimum: 0, maximum: 1}
+                clip_range: {type: number, exclusiveMinimum: 0}
+                ent_coef: {type: number, minimum: 0}
+                vf_coef: {type: number, minimum: 0}
+                max_grad_norm: {type: number, exclusiveMinimum: 0}
+                net_arch: {type: array, items: {type: integer, minimum: 1}}
+                lstm_hidden_size: {type: integer, minimum: 1}
   resources:
     type: object
     additionalProperties: false

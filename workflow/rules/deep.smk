@@ -1,0 +1,84 @@
+# Deep-RL anchors (PPO, RecurrentPPO): snakemake --cores 1 deep   (needs the extra .[deep])
+# Settings: the `deep:` section of the configuration; outputs under the profile's results
+# folder. Not part of `all`: torch and Stable-Baselines3 are an optional extra.
+import json
+import os
+import sys
+
+DEEP = config.get("deep", {})
+
+
+def _deep_envs():
+    """Envs whose model is available (as _fsc_envs: built-in names or files that exist)."""
+    from saem_repro.models import ENV_NAMES
+
+    shared = os.environ.get("SAEM_REPRO_SHARED_DATA", os.path.join("..", "shared", "data"))
+    out = {}
+    for spec in DEEP.get("envs", []):
+        source = spec["source"].replace("{shared}", shared)
+        if source in ENV_NAMES or os.path.isfile(source):
+            out[spec["name"]] = source
+        else:
+            print(f"deep: skipping env {spec['name']!r}: model file {source!r} is absent", file=sys.stderr)
+    return out
+
+
+DEEP_ENVS = _deep_envs()
+# (env, algo, setting) -> the run's entry of deep.runs
+DEEP_CELLS = {
+    (env, run["algo"], run["setting"]): run
+    for run in DEEP.get("runs", [])
+    for env in DEEP_ENVS
+    if env in run.get("envs", list(DEEP_ENVS))
+}
+
+
+def _deep_run(w):
+    return DEEP_CELLS[(w.denv, w.dalgo, w.dsetting)]
+
+
+rule deep_runs:
+    """PPO or RecurrentPPO with one setting on one env, all seeds (one process: one torch import)."""
+    conda:
+        "../envs/saem-repro.yaml"
+    output:
+        f"{RESULTS}/deep/runs/{{denv}}/{{dalgo}}/{{dsetting}}.csv",
+    log:
+        f"{LOGS}/deep/runs/{{denv}}/{{dalgo}}/{{dsetting}}.log",
+    benchmark:
+        f"{LOGS}/benchmarks/deep/runs/{{denv}}/{{dalgo}}/{{dsetting}}.tsv"
+    wildcard_constraints:
+        denv="[a-z][a-z0-9]*",
+        dalgo="ppo|recurrent_ppo",
+        dsetting="[a-z][a-z0-9_]*",
+    params:
+        source=lambda w: DEEP_ENVS[w.denv],
+        run_params=lambda w: json.dumps(_deep_run(w).get("params", {}), sort_keys=True),
+        checkpoints=lambda w: ",".join(str(c) for c in _deep_run(w)["checkpoints"]),
+        seeds=f"0-{int(DEEP.get('seeds', 1)) - 1}",
+        train_horizon=DEEP.get("train_horizon"),
+        eval_episodes=DEEP.get("eval_episodes"),
+        eval_horizon=DEEP.get("eval_horizon"),
+    threads: 1
+    shell:
+        "OMP_NUM_THREADS={threads} MKL_NUM_THREADS={threads} python -m saem_repro.cli.deep runs"
+        " --env {params.source} --label {wildcards.denv} --algo {wildcards.dalgo}"
+        " --setting {wildcards.dsetting} --params '{params.run_params}' --seeds {params.seeds}"
+        " --checkpoints {params.checkpoints} --train-horizon {params.train_horizon}"
+        " --eval-episodes {params.eval_episodes} --eval-horizon {params.eval_horizon}"
+        " --out {output} > {log} 2>&1"
+
+
+rule deep:
+    """Table of the deep-RL anchors: mean ± 95 % interval over seeds per (env, algo, setting, steps)."""
+    conda:
+        "../envs/saem-repro.yaml"
+    input:
+        [f"{RESULTS}/deep/runs/{e}/{a}/{s}.csv" for e, a, s in sorted(DEEP_CELLS)],
+    output:
+        csv=f"{RESULTS}/deep.csv",
+        md=f"{RESULTS}/deep.md",
+    log:
+        f"{LOGS}/deep/report.log",
+    shell:
+        "python -m saem_repro.cli.deep report --runs {input} --csv {output.csv} --md {output.md} > {log} 2>&1"
