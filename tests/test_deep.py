@@ -240,3 +240,46 @@ def test_deep_target_at_test_size(tmp_path):
     assert (rppo["estimate"] == "simulated").all() and (
         (rppo["sim_interval"] > 0) & (rppo["sim_interval"] < 0.1)
     ).all()
+
+
+# -- the figures ---------------------------------------------------------------------------------
+def test_fsc_and_beyond_figures_draw_the_anchors_only_when_given():
+    from saem_repro.analysis.beyond import plot_learners
+    from saem_repro.analysis.fsc_experiment import plot_fsc
+
+    runs = pd.DataFrame(
+        [
+            dict(
+                env="hallway",
+                init="u",
+                m=10,
+                iterations=3,
+                n_nodes=n,
+                iteration=i,
+                env_steps=1e4 * (i + 1),
+                value=0.1 * i,
+            )
+            for n in (1, 2)
+            for i in range(3)
+        ]  # fmt: skip
+    )
+    grad = pd.DataFrame({"env": ["hallway"], "n_nodes": [2], "value": [0.8]})
+    table = summarise_deep(pd.concat([_runs(), _runs().assign(algo="recurrent_ppo", env="other")]))
+    plain = plot_fsc(runs, grad, "hallway").axes[0]
+    with_deep = plot_fsc(runs, grad, "hallway", deep=table).axes[0]
+    assert len(with_deep.lines) == len(plain.lines) + 1  # one (algo, setting) of hallway
+    labels = [ln.get_label() for ln in with_deep.lines]
+    assert "PPO (default)" in labels and "RecurrentPPO (default)" not in labels
+    ppo = with_deep.lines[labels.index("PPO (default)")]
+    np.testing.assert_array_equal(ppo.get_xdata(), [1024, 3072])
+    np.testing.assert_allclose(ppo.get_ydata(), table[table.env == "hallway"]["mean"])
+    curves = pd.DataFrame(
+        [
+            dict(env="hallway", algo="saem", seed=s, env_steps=x, value=0.1 + s * 0.01)
+            for s in (0, 1)
+            for x in (1000, 1e5)
+        ]
+    )
+    base = plot_learners(curves, {}, 100_000).axes[0]
+    more = plot_learners(curves, {}, 100_000, table).axes[0]
+    assert len(more.lines) == len(base.lines) + 1

@@ -461,12 +461,19 @@ LABELS = {
 }
 
 
-def plot_learners(curves: pd.DataFrame, references: Mapping[str, Sequence[tuple[str, float]]], budget: int):
+def plot_learners(
+    curves: pd.DataFrame,
+    references: Mapping[str, Sequence[tuple[str, float]]],
+    budget: int,
+    deep: pd.DataFrame | None = None,
+):
     """Value against env steps, mean ± std over seeds, every algorithm, one panel per env;
-    ``references[env]`` = ``[(label, value), ...]`` drawn as horizontal lines."""
+    ``references[env]`` = ``[(label, value), ...]`` drawn as horizontal lines; ``deep`` (the
+    ``results/deep.csv`` table, optional) adds the PPO and RecurrentPPO means."""
     import matplotlib.pyplot as plt
     from matplotlib.figure import Figure
 
+    from saem_repro.analysis.deep_report import draw_anchors
     from saem_repro.analysis.plotting import STYLE_PATH
 
     envs = list(dict.fromkeys(curves["env"]))
@@ -488,6 +495,7 @@ def plot_learners(curves: pd.DataFrame, references: Mapping[str, Sequence[tuple[
                     linewidth=1.6 if algo == "saem" else 1.1,
                 )
                 ax.fill_between(grid, mean - std, mean + std, color=color, alpha=0.12, linewidth=0)
+            draw_anchors(ax, deep, env)
             for j, (label, value) in enumerate(references.get(env, [])):
                 ax.axhline(
                     value,

@@ -350,6 +350,7 @@ def write_beyond_report(
     figures: str,
     reference_values: str | None = None,
     solver: str | None = None,
+    deep: str | None = None,
 ) -> None:
     """Read the ``beyond`` rules' outputs and write the report (module docstring).
 
@@ -357,7 +358,8 @@ def write_beyond_report(
     ``delta``, ``horizon``, ``exact`` are runs tables (parquet), ``tuning`` and
     ``footnote`` csv files (an empty footnote file is skipped). Writes
     ``results/{baselines,tuning,terminal,deltas,horizons,exact_em,footnote}.csv``, ``md``
-    and ``figures/{learners,ablations}.{pdf,png}``, each atomically."""
+    and ``figures/{learners,ablations}.{pdf,png}``, each atomically; ``deep`` (optional,
+    ``results/deep.csv``) adds the PPO and RecurrentPPO anchors to the learners figure."""
     report_steps = [int(s) for s in cfg["report_steps"]]
     abl_budget = int(cfg["ablations"]["budget"])
     out = Path(results)
@@ -376,7 +378,8 @@ def write_beyond_report(
         write_csv(frame, out / f"{name}.csv")
     fig_dir = Path(figures)
     fig_rel = os.path.relpath(fig_dir, Path(md).parent)
-    save_figure(beyond.plot_learners(curves, refs, int(cfg["budget"])), fig_dir / "learners")
+    anchors = None if deep is None else pd.read_csv(deep)
+    save_figure(beyond.plot_learners(curves, refs, int(cfg["budget"]), anchors), fig_dir / "learners")
     save_figure(
         beyond.plot_ablations(term_runs, deltas, horizons, exact_runs, abl_budget), fig_dir / "ablations"
     )

@@ -194,13 +194,16 @@ def plot_fsc(
     env: str,
     init: str | None = None,
     iterations: dict | None = None,
+    deep: pd.DataFrame | None = None,
 ):
     """Value against environment steps: one panel per ``m``, one colour per ``N`` (mean over
     seeds, band = min..max), the exact-gradient best for the same ``N`` dashed. ``init``
-    and ``iterations`` (``{m: iterations}``) select the main grid's runs."""
+    and ``iterations`` (``{m: iterations}``) select the main grid's runs; ``deep`` (the
+    ``results/deep.csv`` table, optional) adds the PPO and RecurrentPPO means on every panel."""
     import matplotlib.pyplot as plt
     from matplotlib.figure import Figure
 
+    from saem_repro.analysis.deep_report import draw_anchors
     from saem_repro.analysis.plotting import STYLE_PATH
 
     sel = runs[runs["env"] == env]
@@ -228,6 +231,7 @@ def plot_fsc(
                 ref = gradient[(gradient["env"] == env) & (gradient["n_nodes"] == n)]["value"]
                 if len(ref):
                     ax.axhline(ref.max(), color=c, linestyle="--", linewidth=0.8)
+            draw_anchors(ax, deep, env)
             ax.set_xscale("log")
             ax.set_title(f"m = {m}")
             ax.set_xlabel("environment steps")

@@ -105,6 +105,7 @@ def _parser() -> _Parser:
     rep.add_argument(
         "--figure-runs", nargs="+", default=None, help="runs drawn in the figure (default: --runs)"
     )
+    rep.add_argument("--deep", default=None, help="results/deep.csv: PPO / RecurrentPPO drawn in the figure")
     return p
 
 
@@ -152,6 +153,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
         else pd.concat([pd.read_parquet(f) for f in args.figure_runs], ignore_index=True)
     )
     grad = pd.concat([pd.read_csv(f) for f in args.gradient], ignore_index=True)
+    deep = None if args.deep is None else pd.read_csv(args.deep)
     table = summarise(runs, grad)
     write_csv(table, args.csv)
     write_text_atomic(args.md, markdown(table, grad))
@@ -160,7 +162,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
         # The drawn runs (the main grid): the most common iteration count of each m.
         main = drawn[drawn["env"] == env]
         its = main.groupby("m")["iterations"].agg(lambda v: v.value_counts().idxmax()).to_dict()
-        save_figure(plot_fsc(main, grad, env, None, its), stem)
+        save_figure(plot_fsc(main, grad, env, None, its, deep=deep), stem)
     return 0
 
 

@@ -142,12 +142,14 @@ rule beyond_report:
         cfg=BEYOND_JSON,
         results=lambda w, output: output.md.removesuffix(".md"),
         figures=lambda w, output: os.path.dirname(output.figures[0]),
+        # The deep-RL anchors (snakemake deep, an optional extra) when their table exists.
+        deep=lambda w: f"--deep {RESULTS}/deep.csv" if os.path.isfile(f"{RESULTS}/deep.csv") else "",
     shell:
         "python workflow/scripts/beyond_report.py --config-json '{params.cfg}'"
         " --learners {input.learners} --tuning {input.tuning} --terminal {input.terminal}"
         " --delta {input.delta} --horizon {input.horizon} --exact {input.exact}"
         " --footnote {input.footnote} --results {params.results} --md {output.md}"
-        " --figures {params.figures} --reference-values {input.refs} --solver {input.solver} > {log} 2>&1"
+        " --figures {params.figures} --reference-values {input.refs} --solver {input.solver} {params.deep} > {log} 2>&1"
 
 
 rule beyond:

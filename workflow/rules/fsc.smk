@@ -103,7 +103,9 @@ rule fsc:
         f"{LOGS}/fsc/report.log",
     params:
         figure=lambda w, output: os.path.join(os.path.dirname(output.figures[0]), "fsc"),
+        # The deep-RL anchors (snakemake deep, an optional extra) when their table exists.
+        deep=lambda w: f"--deep {RESULTS}/deep.csv" if os.path.isfile(f"{RESULTS}/deep.csv") else "",
     shell:
         "python -m saem_repro.cli.fsc report --runs {input.runs}"
         " --gradient {input.gradient} --csv {output.csv} --md {output.md} --figure {params.figure}"
-        " --figure-runs {input.main} > {log} 2>&1"
+        " --figure-runs {input.main} {params.deep} > {log} 2>&1"

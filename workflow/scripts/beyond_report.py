@@ -31,6 +31,9 @@ def main(argv=None) -> int:
     p.add_argument("--figures", required=True)
     p.add_argument("--reference-values")
     p.add_argument("--solver")
+    p.add_argument(
+        "--deep", help="results/deep.csv (snakemake deep): PPO / RecurrentPPO in the learners figure"
+    )
     args = p.parse_args(argv)
     write_beyond_report(
         json.loads(args.config_json),
@@ -46,6 +49,7 @@ def main(argv=None) -> int:
         figures=args.figures,
         reference_values=args.reference_values,
         solver=args.solver,
+        deep=args.deep,
     )
     print(f"wrote {args.md}")
     return 0
