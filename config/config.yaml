@@ -125,3 +125,33 @@ fsc:
     - {env: hallway, nodes: [4], m: 1000, iterations: 800, seeds: 10,
        variants: [{init: "uniform"}, {init: "split:1"}, {init: "dirichlet-all:1"}, {restarts: 4}]}
     - {env: hallway, nodes: [4], m: 1000, iterations: 1600, seeds: 10, variants: [{}]}   # twice the steps
+# Deep-RL anchors: snakemake --cores 1 deep (not in `all`; needs the extra .[deep]). Measured on
+# the 2-core development machine, one torch thread, CPU seconds per environment step (library
+# defaults): PPO 304 steps/s, RecurrentPPO 21 steps/s (its LSTM runs a Python loop over each
+# 128-step sequence, ten epochs per rollout); the tuned settings: PPO 570, RecurrentPPO about
+# 150 steps/s. Budget: about 30 minutes of one core in total, 5 seeds per cell, so PPO reaches
+# 6e4 steps on Hallway (3e4 on Hallway2) and RecurrentPPO 6e3 (defaults: 2e4 / 1e4 and 1e3,
+# the RecurrentPPO default on Hallway only); see docs/fsc.md.
+deep:
+  seeds: 5
+  train_horizon: 200    # time limit of a training episode (truncated: PPO bootstraps)
+  eval_episodes: 1000   # simulated episodes per RecurrentPPO score (95 % interval about ±0.02)
+  eval_horizon: 300     # gamma^301 / (1 - gamma) < 5e-6 at gamma = 0.95
+  envs:
+    - {name: hallway, source: hallway}
+    - {name: hallway2, source: "{shared}/Hallway2.pomdp"}   # skipped when absent
+  # tuned: the best mean value at 20480 steps of a trial on Hallway, seeds 100 and 101, of four
+  # PPO settings with 8 environments and n_steps 256 (the default's 2048-step rollout):
+  # library values 0.176; ent_coef 0.01: 0.191; n_epochs 4 and learning_rate 1e-3: 0.165;
+  # both: 0.158. RecurrentPPO's tuned setting is the same with n_steps 64 (a 512-step rollout)
+  # and a 64-unit LSTM (default 256), chosen for speed (7x the default's steps per second).
+  runs:
+    - {algo: ppo, setting: default, checkpoints: [10000, 20000], envs: [hallway]}
+    - {algo: ppo, setting: default, checkpoints: [10000], envs: [hallway2]}
+    - {algo: ppo, setting: tuned, checkpoints: [10000, 30000, 60000], envs: [hallway],
+       params: {n_envs: 8, n_steps: 256, ent_coef: 0.01}}
+    - {algo: ppo, setting: tuned, checkpoints: [10000, 30000], envs: [hallway2],
+       params: {n_envs: 8, n_steps: 256, ent_coef: 0.01}}
+    - {algo: recurrent_ppo, setting: default, checkpoints: [1024], envs: [hallway]}
+    - {algo: recurrent_ppo, setting: tuned, checkpoints: [2000, 6000],
+       params: {n_envs: 8, n_steps: 64, ent_coef: 0.01, lstm_hidden_size: 64}}
