@@ -283,3 +283,33 @@ def test_fsc_and_beyond_figures_draw_the_anchors_only_when_given():
     base = plot_learners(curves, {}, 100_000).axes[0]
     more = plot_learners(curves, {}, 100_000, table).axes[0]
     assert len(more.lines) == len(base.lines) + 1
+
+
+# -- the configuration ---------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "edit, needle",
+    [
+        (lambda d: d["runs"][0].setdefault("params", {}).update(n_step=64), "deep.runs.0.params"),
+        (lambda d: d["runs"][0].update(algo="dqn"), "deep.runs.0.algo"),
+        (lambda d: d.update(seeds=0), "deep.seeds"),
+        (lambda d: d["runs"][1].update(checkpoints=[]), "deep.runs.1.checkpoints"),
+    ],
+    ids=["unknown-param", "unknown-algo", "no-seeds", "no-checkpoints"],
+)
+def test_bad_deep_section_is_refused_naming_the_key(edit, needle):
+    import copy
+
+    import yaml
+
+    from saem_repro.errors import ConfigError
+    from saem_repro.workflow_config import check_schema
+
+    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    schema = root / "workflow/schemas/config.schema.yaml"
+    config = yaml.safe_load((root / "config/config.yaml").read_text())
+    check_schema(config, schema)  # the shipped section is valid
+    check_schema({**config, **yaml.safe_load((root / "config/test/deep_quick.yaml").read_text())}, schema)
+    bad = copy.deepcopy(config)
+    edit(bad["deep"])
+    with pytest.raises(ConfigError, match=needle.replace(".", r"\.")):
+        check_schema(bad, schema)

@@ -54,8 +54,9 @@ PAGES = {
     ),
     "integration": (
         "Integration",
-        ("workflow_config", "gym", "warm_jit"),
-        "The workflow's configuration check, the Gymnasium environments and the JIT warm-up.",
+        ("workflow_config", "gym", "warm_jit", "deep_rl"),
+        "The workflow's configuration check, the Gymnasium environments, the JIT warm-up and the"
+        " deep-RL anchors (PPO, RecurrentPPO: the optional extra `deep`).",
     ),
     "cli": ("Command line", ("cli",), "The `saem-repro` command: one module per sub-command or group."),
 }
