@@ -129,9 +129,10 @@ fsc:
 # the 2-core development machine, one torch thread, CPU seconds per environment step (library
 # defaults): PPO 304 steps/s, RecurrentPPO 21 steps/s (its LSTM runs a Python loop over each
 # 128-step sequence, ten epochs per rollout); the tuned settings: PPO 570, RecurrentPPO about
-# 150 steps/s. Budget: about 25 minutes of one core in total (the machine was shared at a load
-# of 6 on 2 cores, so about 50 minutes of wall time), 5 seeds per cell: PPO to 3e4 steps (its
-# defaults to 1e4), RecurrentPPO to 5e3 (its defaults to 1024, on Hallway only); see docs/fsc.md.
+# 150 steps/s; scoring RecurrentPPO (1000 simulated episodes) costs about 40 CPU-s with the
+# default 256-unit LSTM. Budget: about 30 minutes of one core in total, 5 seeds per cell: PPO
+# to 3e4 steps on Hallway and 2e4 on Hallway2 (its defaults to 1e4), RecurrentPPO to 5e3 (its
+# defaults to 1024, on Hallway only); see docs/fsc.md.
 deep:
   seeds: 5
   train_horizon: 200    # time limit of a training episode (truncated: PPO bootstraps)
@@ -147,7 +148,9 @@ deep:
   # and a 64-unit LSTM (default 256), chosen for speed (7x the default's steps per second).
   runs:
     - {algo: ppo, setting: default, checkpoints: [10000]}
-    - {algo: ppo, setting: tuned, checkpoints: [10000, 30000],
+    - {algo: ppo, setting: tuned, checkpoints: [10000, 30000], envs: [hallway],
+       params: {n_envs: 8, n_steps: 256, ent_coef: 0.01}}
+    - {algo: ppo, setting: tuned, checkpoints: [10000, 20000], envs: [hallway2],
        params: {n_envs: 8, n_steps: 256, ent_coef: 0.01}}
     - {algo: recurrent_ppo, setting: default, checkpoints: [1024], envs: [hallway]}
     - {algo: recurrent_ppo, setting: tuned, checkpoints: [2000, 5000],

@@ -65,8 +65,8 @@ def deep_markdown(table: pd.DataFrame) -> str:
         "Made by `snakemake deep` (the `deep:` section of the configuration). PPO: the exact value",
         "of the policy read out per observation (comparable with the memoryless optimum), and of",
         "its greedy table; RecurrentPPO: the simulated discounted return (± its own 95 % interval",
-        "in `sim ±`). `± seeds`: 95 % t-interval over seeds. Time: training wall time per",
-        "environment step (one core, one torch thread).",
+        "in `sim ±`). `± seeds`: 95 % t-interval over seeds. Time: training wall time and",
+        "process CPU time per environment step (one torch thread; scoring excluded).",
         "",
     ]
     for env, d in table.groupby("env", sort=False):
@@ -83,6 +83,7 @@ def deep_markdown(table: pd.DataFrame) -> str:
                 ],
                 "greedy": [f"{v:.3f}" if np.isfinite(v) else "" for v in d["greedy_mean"]],
                 "µs / step": (1e6 * d["s_per_step"]).round().astype(int),
+                "CPU µs / step": (1e6 * d["cpu_s_per_step"]).round().astype(int),
             }
         )
         lines += [f"## {env}", "", view.to_markdown(index=False), ""]
