@@ -15,7 +15,9 @@ function: :mod:`~saem_repro.cli.run`, :mod:`~saem_repro.cli.model_files` (``eval
 ``hallway-model``), :mod:`~saem_repro.cli.solve`, :mod:`~saem_repro.cli.install`
 (``warm-jit``, ``info``); :mod:`~saem_repro.cli.common` holds what their parsers share.
 :mod:`~saem_repro.cli.fsc` is the separate command line of the finite-state-controller
-experiments (``python -m saem_repro.cli.fsc``), which the workflow's fsc rules call.
+experiments (``python -m saem_repro.cli.fsc``), which the workflow's fsc rules call;
+:mod:`~saem_repro.cli.deep` that of the deep-RL anchors (``python -m saem_repro.cli.deep``,
+the deep rules; the optional extra ``deep``).
 """
 
 from __future__ import annotations
