@@ -129,15 +129,16 @@ fsc:
 # the 2-core development machine, one torch thread, CPU seconds per environment step (library
 # defaults): PPO 304 steps/s, RecurrentPPO 21 steps/s (its LSTM runs a Python loop over each
 # 128-step sequence, ten epochs per rollout); the tuned settings: PPO 570, RecurrentPPO about
-# 150 steps/s; scoring RecurrentPPO (1000 simulated episodes) costs about 40 CPU-s with the
-# default 256-unit LSTM. Budget: about 30 minutes of one core in total, 5 seeds per cell: PPO
-# to 3e4 steps on Hallway and 2e4 on Hallway2 (its defaults to 1e4), RecurrentPPO to 5e3 (its
-# defaults to 1024, on Hallway only); see docs/fsc.md.
+# 150 steps/s; scoring RecurrentPPO (500 simulated episodes of 200 steps) costs about 9 CPU-s
+# with the default 256-unit LSTM. Budget: about 18 minutes of one core (the machine ran at a
+# load of 7 on 2 cores, so wall time is 3-4x longer), 5 seeds per cell: PPO to 2e4 steps on
+# Hallway (defaults 1e4), RecurrentPPO to 5e3 (defaults 512); Hallway2 tuned settings only, to
+# 1e4 and 2e3 steps; see docs/fsc.md.
 deep:
   seeds: 5
   train_horizon: 200    # time limit of a training episode (truncated: PPO bootstraps)
-  eval_episodes: 1000   # simulated episodes per RecurrentPPO score (95 % interval about ±0.02)
-  eval_horizon: 300     # gamma^301 / (1 - gamma) < 5e-6 at gamma = 0.95
+  eval_episodes: 500    # simulated episodes per RecurrentPPO score (95 % interval about ±0.02)
+  eval_horizon: 200     # truncation bias gamma^201 r_max / (1 - gamma) < 7e-4 at gamma = 0.95
   envs:
     - {name: hallway, source: hallway}
     - {name: hallway2, source: "{shared}/Hallway2.pomdp"}   # skipped when absent
@@ -147,11 +148,13 @@ deep:
   # both: 0.158. RecurrentPPO's tuned setting is the same with n_steps 64 (a 512-step rollout)
   # and a 64-unit LSTM (default 256), chosen for speed (7x the default's steps per second).
   runs:
-    - {algo: ppo, setting: default, checkpoints: [10000]}
-    - {algo: ppo, setting: tuned, checkpoints: [10000, 30000], envs: [hallway],
+    - {algo: ppo, setting: default, checkpoints: [10000], envs: [hallway]}
+    - {algo: ppo, setting: tuned, checkpoints: [10000, 20000], envs: [hallway],
        params: {n_envs: 8, n_steps: 256, ent_coef: 0.01}}
-    - {algo: ppo, setting: tuned, checkpoints: [10000, 20000], envs: [hallway2],
+    - {algo: ppo, setting: tuned, checkpoints: [10000], envs: [hallway2],
        params: {n_envs: 8, n_steps: 256, ent_coef: 0.01}}
-    - {algo: recurrent_ppo, setting: default, checkpoints: [1024], envs: [hallway]}
-    - {algo: recurrent_ppo, setting: tuned, checkpoints: [2000, 5000],
+    - {algo: recurrent_ppo, setting: default, checkpoints: [512], envs: [hallway]}
+    - {algo: recurrent_ppo, setting: tuned, checkpoints: [2000, 5000], envs: [hallway],
+       params: {n_envs: 8, n_steps: 64, ent_coef: 0.01, lstm_hidden_size: 64}}
+    - {algo: recurrent_ppo, setting: tuned, checkpoints: [2000], envs: [hallway2],
        params: {n_envs: 8, n_steps: 64, ent_coef: 0.01, lstm_hidden_size: 64}}

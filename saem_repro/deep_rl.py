@@ -18,7 +18,7 @@ Scores, at the checkpoints of a learning curve on the environment-step axis:
 * RecurrentPPO: the discounted return ``sum_{t<=H} gamma^t r_t`` of ``eval_episodes``
   simulated episodes (:func:`saem_repro.evaluation.simulate.simulate_agent_returns`,
   stochastic actions, LSTM state carried), with its 95 % interval; the truncation bias is at
-  most ``gamma^(H+1) r_max / (1 - gamma)`` (H = 300, gamma = 0.95: below 5e-6).
+  most ``gamma^(H+1) r_max / (1 - gamma)`` (H = 200, gamma = 0.95: below 7e-4).
 
 Determinism: one torch thread (``torch.set_num_threads(1)``), ``device="cpu"``, the library's
 ``seed`` (Python, NumPy and torch generators and the environments), and the evaluation's
