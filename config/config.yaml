@@ -130,8 +130,8 @@ fsc:
 # defaults): PPO 304 steps/s, RecurrentPPO 21 steps/s (its LSTM runs a Python loop over each
 # 128-step sequence, ten epochs per rollout); the tuned settings: PPO 570, RecurrentPPO about
 # 150 steps/s; scoring RecurrentPPO (500 simulated episodes of 200 steps) costs about 9 CPU-s
-# with the default 256-unit LSTM. Budget: about 18 minutes of one core (the machine ran at a
-# load of 7 on 2 cores, so wall time is 3-4x longer), 5 seeds per cell: PPO to 2e4 steps on
+# with the default 256-unit LSTM. Budget: about 19 minutes of one core (1164 CPU-s measured;
+# the machine ran at a load of 7 on 2 cores, so wall time was 31 minutes on 2 cores), 5 seeds per cell: PPO to 2e4 steps on
 # Hallway (defaults 1e4), RecurrentPPO to 5e3 (defaults 512); Hallway2 tuned settings only, to
 # 1e4 and 2e3 steps; see docs/fsc.md.
 deep:
