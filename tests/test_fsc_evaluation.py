@@ -163,3 +163,28 @@ def test_gradient_ascent_beats_every_deterministic_memoryless_policy_at_one_node
     assert fsc_value(model, fsc) == pytest.approx(table["value"].max(), rel=1e-12)
     again, _ = fsc_gradient_reference(model, 1, restarts=2, steps=300, lr=0.3)
     assert again["value"].tolist() == table["value"].tolist()
+
+
+def test_polish_climbs_from_adam_to_a_stationary_point_and_rejects_bad_settings():
+    """L-BFGS-B from Adam's best (a few steps, far from converged) ends higher, at a point
+    whose logit gradient is small against the start's, and its controller's value is the
+    one reported; its bad settings are refused by name."""
+    from saem_repro.planners.fsc_gradient import polish
+
+    model = random_model(5, S=6, A=3, n_obs=3, action_dependent_O=False)
+    ev = FscEvaluator(model, 2)
+    start = ascend(ev, np.random.default_rng(3), steps=10, lr=0.05)
+
+    def logit_grad_norm(f):
+        g = ev.gradient(f)
+        parts = zip((f.action, f.node, f.initial), (g.action, g.node, g.initial))
+        return np.sqrt(sum(float(np.sum(logit_gradient(p, d) ** 2)) for p, d in parts))
+
+    res = polish(ev, start.controller, steps=200)
+    assert res.value > start.value + 1e-6
+    assert res.value == pytest.approx(ev.value(res.controller), rel=1e-12)
+    assert logit_grad_norm(res.controller) < 1e-3 * logit_grad_norm(start.controller)
+    assert res.trace["value"].is_monotonic_increasing
+    for bad in ({"steps": 0}, {"steps": 1.5}, {"floor": 0.0}, {"floor": 1.0}):
+        with pytest.raises(ValueError, match="steps" if "steps" in bad else "floor"):
+            polish(ev, start.controller, **bad)

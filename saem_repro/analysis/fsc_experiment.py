@@ -75,24 +75,42 @@ def run_cell(
 
 
 def gradient_cell(
-    env: str, label: str, n_nodes: int, restarts: int, steps: int, lr: float, seed: int = 0
+    env: str,
+    label: str,
+    n_nodes: int,
+    restarts: int,
+    steps: int,
+    lr: float,
+    seed: int = 0,
+    polish_steps: int = 0,
 ) -> pd.DataFrame:
     """Exact-gradient reference: one row per restart (``env, n_nodes, restart, value,
-    steps, lr, wall_time_s``)."""
-    from saem_repro.evaluation.fsc import FscEvaluator
-    from saem_repro.planners.fsc_gradient import ascend
+    steps, lr, eta_rows_deterministic, wall_time_s, adam_value, polish_steps``).
 
+    Restart ``j`` is Adam from the logits of ``default_rng([seed, N, j])``
+    (:func:`~saem_repro.planners.fsc_gradient.ascend`); ``polish_steps > 0`` continues from
+    its best controller with L-BFGS-B (:func:`~saem_repro.planners.fsc_gradient.polish`).
+    ``value`` is the final one, ``adam_value`` Adam's alone."""
+    from saem_repro.evaluation.fsc import FscEvaluator
+    from saem_repro.planners.fsc_gradient import ascend, polish
+
+    if isinstance(polish_steps, bool) or not isinstance(polish_steps, (int, np.integer)) or polish_steps < 0:
+        raise ValueError(f"polish_steps: expected a non-negative integer, got {polish_steps!r}")
     model = _model(env)
     ev = FscEvaluator(model, n_nodes)
     rows = []
     for j in range(restarts):
         t0 = time.perf_counter()
         res = ascend(ev, np.random.default_rng([seed, n_nodes, j]), steps=steps, lr=lr)
+        adam = res.value
+        if polish_steps:
+            res = polish(ev, res.controller, steps=int(polish_steps))
         # Near-determinism of the optimum: share of eta rows with one entry above 0.99.
         det = float(np.mean(res.controller.node.max(axis=-1) > 0.99)) if n_nodes > 1 else 1.0
-        rows.append((label, n_nodes, j, res.value, steps, lr, det, time.perf_counter() - t0))
+        wall = time.perf_counter() - t0
+        rows.append((label, n_nodes, j, res.value, steps, lr, det, wall, adam, int(polish_steps)))
     cols = ["env", "n_nodes", "restart", "value", "steps", "lr", "eta_rows_deterministic", "wall_time_s"]
-    return pd.DataFrame(rows, columns=cols)
+    return pd.DataFrame(rows, columns=cols + ["adam_value", "polish_steps"])
 
 
 def summarise(runs: pd.DataFrame, gradient: pd.DataFrame) -> pd.DataFrame:

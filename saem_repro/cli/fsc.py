@@ -4,7 +4,7 @@
     python -m saem_repro.cli.fsc runs --env hallway --label hallway --nodes 4 --m 1000 \\
         --seeds 0-19 --iterations 200 --schedule constant:0.7 --delta 0.99 --init dirichlet:1 --out X.parquet
     python -m saem_repro.cli.fsc gradient --env hallway --label hallway --nodes 4 --restarts 4 \\
-        --steps 2000 --lr 0.1 --out Y.csv
+        --steps 2000 --lr 0.1 --polish-steps 200 --out Y.csv
     python -m saem_repro.cli.fsc report --runs A.parquet ... --gradient B.csv ... \\
         --csv results/fsc.csv --md results/fsc.md --figure figures/fsc
 
@@ -96,6 +96,7 @@ def _parser() -> _Parser:
     g = sub.add_parser("gradient")
     _required(g, "--env", "--label", ("--nodes", _pos), ("--restarts", _pos), ("--steps", _pos))
     _required(g, ("--lr", float), "--out")
+    g.add_argument("--polish-steps", type=int, default=0, help="L-BFGS-B iterations after Adam (0: none)")
     rep = sub.add_parser("report")
     rep.add_argument("--runs", nargs="+", required=True)
     rep.add_argument("--gradient", nargs="+", required=True)
@@ -139,7 +140,10 @@ def _cmd_runs(args: argparse.Namespace) -> int:
 def _cmd_gradient(args: argparse.Namespace) -> int:
     if not args.lr > 0:
         return _fail(f"saem_repro.cli.fsc gradient: error: --lr {args.lr!r}: must be > 0")
-    write_csv(gradient_cell(args.env, args.label, args.nodes, args.restarts, args.steps, args.lr), args.out)
+    table = gradient_cell(
+        args.env, args.label, args.nodes, args.restarts, args.steps, args.lr, polish_steps=args.polish_steps
+    )
+    write_csv(table, args.out)
     return 0
 
 

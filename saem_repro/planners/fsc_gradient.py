@@ -14,6 +14,12 @@ symmetry of a uniform controller, which is a stationary point). Every restart is
 function of ``(seed, restart)``. This is the reference line of the FSC experiments: the
 best controller the model itself can find for the same ``N`` (a local optimum, not a
 certified global one; the restarts measure the spread).
+
+:func:`polish` is a second optimiser on the same objective: L-BFGS-B (scipy) on the logits
+``theta = log max(p, floor)`` of a controller (e.g. Adam's best), with the exact value and
+logit gradient at every evaluation. Adam's step is bounded by ``lr`` per logit; the
+quasi-Newton step is not, so it closes the last gap to a nearby optimum in a few dozen
+evaluations. It never returns a worse controller than its start.
 """
 
 from __future__ import annotations
@@ -27,7 +33,14 @@ from saem_repro.evaluation.fsc import FscEvaluator
 from saem_repro.models.tabular import TabularModel
 from saem_repro.policies.fsc import FiniteStateController
 
-__all__ = ["softmax_rows", "logit_gradient", "GradientResult", "ascend", "fsc_gradient_reference"]
+__all__ = [
+    "softmax_rows",
+    "logit_gradient",
+    "GradientResult",
+    "ascend",
+    "polish",
+    "fsc_gradient_reference",
+]
 
 
 def softmax_rows(theta: np.ndarray) -> np.ndarray:
@@ -99,6 +112,49 @@ def ascend(
             vhat = m2[i] / (1 - b2 ** (k + 1))
             theta[i] = theta[i] + lr * mhat / (np.sqrt(vhat) + eps)  # ascent
     return GradientResult(best, float(best_value), pd.DataFrame(rows, columns=["step", "value"]))
+
+
+def polish(
+    evaluator: FscEvaluator, controller: FiniteStateController, *, steps: int = 200, floor: float = 1e-12
+) -> GradientResult:
+    """L-BFGS-B ascent of ``V`` from ``controller`` (module docstring); the best controller seen.
+
+    Minimises ``-V(softmax(theta))`` over the flat logits of the three laws, starting at
+    ``theta = log max(p, floor)``, with at most ``steps`` iterations (and ``1.25 steps``
+    evaluations, one LU factorisation each). The trace holds ``(evaluation, value)`` of the
+    start and of every improvement.
+    """
+    from scipy.optimize import minimize
+
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise ValueError(f"polish: steps must be a positive integer, got {steps!r}")
+    if not (np.isfinite(floor) and 0 < floor < 1):
+        raise ValueError(f"polish: floor must be in (0, 1), got {floor!r}")
+    laws = (controller.action, controller.node, controller.initial)
+    shapes = [law.shape for law in laws]
+    cuts = np.cumsum([law.size for law in laws])[:-1]
+    best = {"value": -np.inf, "fsc": None, "rows": []}
+
+    def objective(x):
+        fsc = controller_from_logits([t.reshape(s) for t, s in zip(np.split(x, cuts), shapes)])
+        g = evaluator.gradient(fsc)
+        if g.value > best["value"]:
+            best.update(value=g.value, fsc=fsc)
+            best["rows"].append((len(best["rows"]), g.value))
+        grads = (
+            logit_gradient(p, d)
+            for p, d in zip((fsc.action, fsc.node, fsc.initial), (g.action, g.node, g.initial))
+        )
+        return -g.value, -np.concatenate([d.ravel() for d in grads])
+
+    x0 = np.concatenate([np.log(np.maximum(law, floor)).ravel() for law in laws])
+    options = {"maxiter": int(steps), "maxfun": int(1.25 * steps), "gtol": 1e-10, "ftol": 1e-14}
+    minimize(objective, x0, jac=True, method="L-BFGS-B", options=options)
+    start = evaluator.value(controller)
+    if start >= best["value"]:  # the floor can cost a little: never return worse than the start
+        best.update(value=start, fsc=controller)
+    trace = pd.DataFrame(best["rows"], columns=["step", "value"])
+    return GradientResult(best["fsc"], float(best["value"]), trace)
 
 
 def fsc_gradient_reference(

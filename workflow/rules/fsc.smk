@@ -76,11 +76,12 @@ rule fsc_gradient:
         restarts=lambda w: _fsc_gradient_setting(w, "restarts"),
         steps=lambda w: _fsc_gradient_setting(w, "steps"),
         lr=FSC["gradient"]["lr"],
+        polish=lambda w: _fsc_gradient_setting(w, "polish_steps", 0),
     threads: 1
     shell:
         "OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python -m saem_repro.cli.fsc gradient"
         " --env {params.source} --label {wildcards.fenv} --nodes {wildcards.n} --restarts {params.restarts}"
-        " --steps {params.steps} --lr {params.lr} --out {output} > {log} 2>&1"
+        " --steps {params.steps} --lr {params.lr} --polish-steps {params.polish} --out {output} > {log} 2>&1"
 
 
 rule fsc:

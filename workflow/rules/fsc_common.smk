@@ -122,7 +122,9 @@ def _fsc_seeds(w):
     return f"0-{n - 1}"
 
 
-def _fsc_gradient_setting(w, key):
-    """gradient.<key>, or gradient.by_nodes.<N>.<key> when given (large N costs more per step)."""
+def _fsc_gradient_setting(w, key, default=None):
+    """gradient.<key>, or gradient.by_nodes.<N>.<key> when given (large N costs more per step);
+    ``default`` for an optional key that neither gives."""
     by = FSC["gradient"].get("by_nodes", {}).get(int(w.n), {})
-    return by.get(key, FSC["gradient"][key])
+    top = FSC["gradient"][key] if default is None else FSC["gradient"].get(key, default)
+    return by.get(key, top)

@@ -232,6 +232,7 @@ properties:
           restarts: {type: integer, minimum: 1}
           steps: {type: integer, minimum: 1}
           lr: {type: number, exclusiveMinimum: 0}
+          polish_steps: {type: integer, minimum: 0, default: 0, description: "L-BFGS-B iterations after Adam (0: none)"}
           by_nodes:
             type: array
             items:
@@ -242,6 +243,7 @@ properties:
                 nodes: {type: integer, minimum: 1}
                 restarts: {type: integer, minimum: 1}
                 steps: {type: integer, minimum: 1}
+                polish_steps: {type: integer, minimum: 0}
       extra:
         type: array
         items:
