@@ -21,7 +21,10 @@ def tables():
         ],
         ignore_index=True,
     )
-    grad = pd.concat([gradient_cell("hallway", "hallway", n, 2, 5, 0.1) for n in (1, 2)], ignore_index=True)
+    grad = pd.concat(
+        [gradient_cell("hallway", "hallway", n, 2, 5, 0.1, polish_steps=3 * (n - 1)) for n in (1, 2)],
+        ignore_index=True,
+    )
     return runs, grad
 
 
@@ -40,6 +43,12 @@ def test_summary_rows_match_the_runs(tables):
     fig = plot_fsc(runs, grad, "hallway")
     assert len(fig.axes) == 1 and len(fig.axes[0].lines) == 4  # 2 curves + 2 reference lines
     assert np.all((grad["eta_rows_deterministic"] >= 0) & (grad["eta_rows_deterministic"] <= 1))
+    # N = 1 without the polish reports Adam's value; N = 2 polished from it never ends lower.
+    plain, polished = grad[grad["n_nodes"] == 1], grad[grad["n_nodes"] == 2]
+    assert (plain["value"] == plain["adam_value"]).all() and (plain["polish_steps"] == 0).all()
+    assert (polished["value"] > polished["adam_value"]).all() and (polished["polish_steps"] == 3).all()
+    with pytest.raises(ValueError, match="polish_steps"):
+        gradient_cell("hallway", "hallway", 1, 1, 1, 0.1, polish_steps=-1)
 
 
 def test_command_line_writes_outputs_and_rejects_bad_arguments(tmp_path, capsys, tables):
