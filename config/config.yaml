@@ -93,7 +93,15 @@ fsc:
   prior: 1.0e-5
   # N = 16 spreads Q over 4x more nodes (1e-5: 0.699, 3e-6: 0.724, 400 iterations)
   prior_by_nodes: [{nodes: 16, prior: 3.0e-6}]
-  prior_until: 0.5
+  # How long the prior lasts is what pays (N = 4, 800 iterations, seeds 0-9, mean final value):
+  # prior_until 0.5: 0.748, 0.8: 0.766, 0.9: 0.767, 1.0: 0.764 (20 seeds: 0.5 0.750 +- 0.009,
+  # 0.9 0.762 +- 0.009; N = 8: 0.748 +- 0.006, 0.753 +- 0.006). Measured no better at N = 4:
+  # a larger prior (3e-5: 0.736), a larger node prior (1e-4: 0.712), a geometric anneal
+  # (0.760), 3e-6 to 0.95 (0.758), a tempered M-step pi ∝ (Q + prior)^beta, beta 0.3 -> 1
+  # over half the run (0.701), growing by splits of converged controllers 1 -> 2 -> 4 (0.710;
+  # 0.756 with the prior to 0.8 of each stage), m = 3000 in the last 100 of 700 iterations
+  # (0.754), 1000 iterations (0.760 with prior_until 0.5).
+  prior_until: 0.9
   restarts: 1           # > 1: restarts scored by a sampled return at select_at (ablation below)
   select_at: 0.25
   seeds: 20             # seeds 0 .. seeds-1
@@ -121,10 +129,9 @@ fsc:
     by_nodes: [{nodes: 1, restarts: 1}, {nodes: 8, restarts: 2}, {nodes: 16, restarts: 1, steps: 1500}]
   extra:                # further cells at N = 4: what each choice does
     - {env: hallway, nodes: [4], m: 1000, iterations: 800, seeds: 20,
-       variants: [{prior: 0}]}
+       variants: [{prior: 0}, {prior_until: 0.5}]}   # no prior; a prior for half the run
     - {env: hallway, nodes: [4], m: 1000, iterations: 800, seeds: 10,
        variants: [{init: "uniform"}, {init: "split:1"}, {init: "dirichlet-all:1"}, {restarts: 4}]}
-    - {env: hallway, nodes: [4], m: 1000, iterations: 1600, seeds: 10, variants: [{}]}   # twice the steps
 # Deep-RL anchors: snakemake --cores 1 deep (not in `all`; needs the extra .[deep]). Measured on
 # the 2-core development machine, one torch thread, CPU seconds per environment step (library
 # defaults): PPO 304 steps/s, RecurrentPPO 21 steps/s (its LSTM runs a Python loop over each
