@@ -118,10 +118,14 @@ fsc:
       nodes: [1, 4, 8]
       cells: [{m: 1000, iterations: 800}]
       seeds: 5           # fewer than Hallway's 20: the 2-core machine's 20-minute budget
-  gradient:             # exact-gradient reference (Adam on softmax logits)
+  gradient:             # exact-gradient reference (Adam on softmax logits, then L-BFGS-B)
     restarts: 4
     steps: 2000
     lr: 0.1
+    # L-BFGS-B from each restart's best (planners.fsc_gradient.polish): up to 250 evaluations,
+    # an eighth of Adam's steps (N = 4, Hallway: 0.8073 -> 0.8079 and 0.7875 -> 0.7904 after
+    # 1000 Adam steps; from random logits alone L-BFGS-B stops at 0.749 / 0.753).
+    polish_steps: 200
     # Restart j always starts from the same logits (rng [0, N, j]) whatever the count, so
     # dropping restarts that are never the best keeps the reference value: N = 1 (all four reach
     # 0.61603), N = 8 (restart 1 is the best on Hallway and Hallway2), N = 16 (restart 0; 1: 0.854).
