@@ -101,3 +101,17 @@ def test_fsc_target_dry_run_passes_each_cells_settings(tmp_path):
     assert len(prior) == 1 and "dirichlet_1-p1e-05u0.5" in prior[0]
     assert len(restarts) == 1 and "dirichlet_1-r2s0.25" in restarts[0]
     assert sum("--prior 0.0 --prior-until - --restarts 1 " in c for c in cmds) == 6
+
+
+def test_gradient_command_polishes_and_refuses_a_negative_polish(tmp_path, capsys):
+    out = tmp_path / "g.csv"
+    args = ["gradient", "--env", "hallway", "--label", "h", "--nodes", "2", "--restarts", "1"]
+    args += ["--steps", "2", "--lr", "0.1", "--out", str(out)]
+    assert main(args + ["--polish-steps", "2"]) == 0
+    table = pd.read_csv(out)
+    assert table["polish_steps"].tolist() == [2] and table["value"].iloc[0] >= table["adam_value"].iloc[0]
+    out.unlink()
+    capsys.readouterr()
+    assert main(args + ["--polish-steps", "-1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "polish_steps" in err and "\n" not in err and not out.exists()
