@@ -94,13 +94,16 @@ fsc:
   # N = 16 spreads Q over 4x more nodes (1e-5: 0.699, 3e-6: 0.724, 400 iterations)
   prior_by_nodes: [{nodes: 16, prior: 3.0e-6}]
   # How long the prior lasts is what pays (N = 4, 800 iterations, seeds 0-9, mean final value):
-  # prior_until 0.5: 0.748, 0.8: 0.766, 0.9: 0.767, 1.0: 0.764 (20 seeds: 0.5 0.750 +- 0.009,
-  # 0.9 0.762 +- 0.009; N = 8: 0.748 +- 0.006, 0.753 +- 0.006). Measured no better at N = 4:
-  # a larger prior (3e-5: 0.736), a larger node prior (1e-4: 0.712), a geometric anneal
+  # prior_until 0.5: 0.748, 0.8: 0.766, 0.9: 0.767, 1.0: 0.764. 20 seeds, 0.5 against 0.9:
+  # N = 4 0.750 +- 0.009 / 0.762 +- 0.009, N = 8 0.748 +- 0.006 / 0.753 +- 0.006, N = 16
+  # 0.742 +- 0.007 / 0.756 +- 0.007 (the mean still does not grow with N). Measured no better
+  # at N = 4 (seeds 0-9): a larger prior (3e-5: 0.736), a larger node prior (1e-4: 0.712), a geometric anneal
   # (0.760), 3e-6 to 0.95 (0.758), a tempered M-step pi ∝ (Q + prior)^beta, beta 0.3 -> 1
   # over half the run (0.701), growing by splits of converged controllers 1 -> 2 -> 4 (0.710;
   # 0.756 with the prior to 0.8 of each stage), m = 3000 in the last 100 of 700 iterations
-  # (0.754), 1000 iterations (0.760 with prior_until 0.5).
+  # (0.754), 1000 iterations (0.760 with prior_until 0.5), an epsilon-mixture with the uniform
+  # law (0.660; 0.727 with the prior), 4 restarts scored by a sampled return at iteration 50
+  # (0.762 against 0.766, prior to 0.8).
   prior_until: 0.9
   restarts: 1           # > 1: restarts scored by a sampled return at select_at (ablation below)
   select_at: 0.25
