@@ -121,8 +121,8 @@ def polish(
 
     Minimises ``-V(softmax(theta))`` over the flat logits of the three laws, starting at
     ``theta = log max(p, floor)``, with at most ``steps`` iterations (and ``1.25 steps``
-    evaluations, one LU factorisation each). The trace holds ``(evaluation, value)`` of the
-    start and of every improvement.
+    evaluations, one LU factorisation each). The trace holds ``(step, value)``: the count of
+    evaluations so far and the value, at the start and at every improvement.
     """
     from scipy.optimize import minimize
 
@@ -133,14 +133,15 @@ def polish(
     laws = (controller.action, controller.node, controller.initial)
     shapes = [law.shape for law in laws]
     cuts = np.cumsum([law.size for law in laws])[:-1]
-    best = {"value": -np.inf, "fsc": None, "rows": []}
+    best = {"value": -np.inf, "fsc": None, "rows": [], "evaluations": 0}
 
     def objective(x):
         fsc = controller_from_logits([t.reshape(s) for t, s in zip(np.split(x, cuts), shapes)])
         g = evaluator.gradient(fsc)
+        best["evaluations"] += 1
         if g.value > best["value"]:
             best.update(value=g.value, fsc=fsc)
-            best["rows"].append((len(best["rows"]), g.value))
+            best["rows"].append((best["evaluations"], g.value))
         grads = (
             logit_gradient(p, d)
             for p, d in zip((fsc.action, fsc.node, fsc.initial), (g.action, g.node, g.initial))
