@@ -96,7 +96,7 @@ fsc:
   # How long the prior lasts is what pays (N = 4, 800 iterations, seeds 0-9, mean final value):
   # prior_until 0.5: 0.748, 0.8: 0.766, 0.9: 0.767, 1.0: 0.764. 20 seeds, 0.5 against 0.9:
   # N = 4 0.750 +- 0.009 / 0.762 +- 0.009, N = 8 0.748 +- 0.006 / 0.753 +- 0.006, N = 16
-  # 0.742 +- 0.007 / 0.756 +- 0.007 (the mean still does not grow with N). Measured no better
+  # 0.742 +- 0.007 / 0.756 +- 0.007, N = 2 0.713 +- 0.015 / 0.719 +- 0.016 (the mean still does not grow with N). Measured no better
   # at N = 4 (seeds 0-9): a larger prior (3e-5: 0.736), a larger node prior (1e-4: 0.712), a geometric anneal
   # (0.760), 3e-6 to 0.95 (0.758), a tempered M-step pi ∝ (Q + prior)^beta, beta 0.3 -> 1
   # over half the run (0.701), growing by splits of converged controllers 1 -> 2 -> 4 (0.710;
