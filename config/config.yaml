@@ -126,8 +126,9 @@ fsc:
     steps: 2000
     lr: 0.1
     # L-BFGS-B from each restart's best (planners.fsc_gradient.polish): up to 250 evaluations,
-    # an eighth of Adam's steps (N = 4, Hallway: 0.8073 -> 0.8079 and 0.7875 -> 0.7904 after
-    # 1000 Adam steps; from random logits alone L-BFGS-B stops at 0.749 / 0.753).
+    # an eighth of Adam's steps. Hallway N = 4, the four restarts after 2000 Adam steps:
+    # 0.8077 0.7902 0.7970 0.8350 -> 0.8110 0.7938 0.7979 0.8357; from random logits alone
+    # L-BFGS-B stops early (0.749, 0.753 for restarts 0, 1).
     polish_steps: 200
     # Restart j always starts from the same logits (rng [0, N, j]) whatever the count, so
     # dropping restarts that are never the best keeps the reference value: N = 1 (all four reach
