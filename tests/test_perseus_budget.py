@@ -12,7 +12,7 @@ from saem_repro.models import hallway
 from saem_repro.models.registry import load_env
 from saem_repro.planners import perseus as ps
 from saem_repro.planners.perseus.bounds import _sawtooth_run
-from saem_repro.planners.perseus.simulate import _simulate_returns
+from saem_repro.planners.perseus.simulate import SIM_MIN_EPISODES, _simulate_returns
 from saem_repro.planners.perseus.sparse import sparse_model
 
 FAR = 1e12  # a deadline never reached
@@ -48,10 +48,12 @@ def test_a_passed_deadline_still_gives_bounds():
     res = ps.perseus(model, stages=1, n_beliefs=30, seed=0)
     ret, _ = _simulate_returns(model, res.alphas, res.actions, 500, 0, "b0", None, 0.0)
     full, _ = _simulate_returns(model, res.alphas, res.actions, 500, 0, "b0", None, None)
-    assert 2 <= ret.size < 500
+    assert SIM_MIN_EPISODES <= ret.size < 500  # a passed deadline still simulates the minimum
     np.testing.assert_array_equal(ret, full[: ret.size])
     table = ps.solve_table(model, res, n_episodes=500, seed=0, seconds=1e-9)
-    assert (table["episodes"] < 500).all() and (table["episodes"] >= 2).all()
+    assert (table["episodes"] < 500).all() and (table["episodes"] >= SIM_MIN_EPISODES).all()
+    few, _ = _simulate_returns(model, res.alphas, res.actions, 10, 0, "b0", None, 0.0)
+    assert few.size == 10  # fewer asked for than the minimum: all of them
     # a tiny budget: the command's bounds still bracket the lower bound
     tight = ps.perseus(model, seconds=1e-3, n_beliefs=30, seed=0)
     for conv in ("o0", "b0"):

@@ -39,7 +39,7 @@ def solve_table(
     """``solve.csv``: bounds at the start and the greedy policy simulated, per convention.
 
     ``seconds`` bounds the simulation (shared equally by the conventions): a row then
-    simulates the first ``episodes <= n_episodes`` episodes that fit, at least two, and
+    simulates the first ``episodes <= n_episodes`` episodes that fit, at least 30, and
     its ``simulated_ci95`` is the half-width those episodes achieve. Without it (or when it
     is not binding) every row simulates ``n_episodes``.
     """

@@ -210,6 +210,9 @@ def _summary(model: TabularModel, ret: np.ndarray, H: int) -> tuple[float, float
 #: take less than :data:`SIM_PIECE_SECONDS`.
 SIM_PIECE = 2
 SIM_PIECE_SECONDS = 0.5
+#: Episodes a deadline never cuts (fewer only when fewer are asked for): the 95 % normal
+#: interval of the mean needs enough episodes for its standard deviation to mean anything.
+SIM_MIN_EPISODES = 30
 
 
 def _simulate_returns(model, alphas, actions, n_episodes, seed, convention, horizon, deadline):
@@ -217,7 +220,7 @@ def _simulate_returns(model, alphas, actions, n_episodes, seed, convention, hori
 
     With ``deadline`` (``time.perf_counter``) the episodes run in pieces, in order, until
     all ``n_episodes`` are done or the next piece would start after the deadline (at
-    least two episodes); episode ``i`` is the same number either way.
+    least :data:`SIM_MIN_EPISODES`); episode ``i`` is the same number either way.
 
     Returns
     -------
@@ -247,7 +250,8 @@ def _simulate_returns(model, alphas, actions, n_episodes, seed, convention, hori
         return _simulate_kernel(key, int(n_episodes), H, convention == "o0", al, acts, sim), H
     out = np.empty(int(n_episodes))
     lo, size = 0, SIM_PIECE
-    while lo < out.size and (lo < 2 or time.perf_counter() < deadline):
+    least = min(out.size, SIM_MIN_EPISODES)
+    while lo < out.size and (lo < least or time.perf_counter() < deadline):
         hi = min(out.size, lo + size)
         ts = time.perf_counter()
         _simulate_block(lo, hi, key, H, convention == "o0", al, acts, sim, out)
