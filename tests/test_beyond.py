@@ -111,7 +111,12 @@ def test_tuning_picks_the_best_grid_point_on_tuning_seeds():
 
 @pytest.mark.parametrize(
     "env, variant, horizon",
-    [("chain", "infinite", None), ("hallway", "infinite", None), ("chain", "finite", 20)],
+    # Full tier for Hallway and the finite horizon: each runs the comparison twice to 10⁵ steps.
+    [
+        ("chain", "infinite", None),
+        pytest.param("hallway", "infinite", None, marks=pytest.mark.slow),
+        pytest.param("chain", "finite", 20, marks=pytest.mark.slow),
+    ],
 )
 def test_checkpoint_curve_reads_like_a_run_evaluating_every_iterate(env, variant, horizon):
     """saem_curve evaluates only the iterates a summary reads; value_at on its steps must equal

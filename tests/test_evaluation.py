@@ -294,6 +294,8 @@ def test_memoryless_value_vs_monte_carlo_random_pomdp():
     assert abs(ret.mean() - memoryless_policy_value(model, pi)) <= Z * se + bias
 
 
+# Full tier: Hallway's Monte Carlo check (the chain's and the random POMDP's stay in the fast tier)
+@pytest.mark.slow
 def test_memoryless_value_vs_monte_carlo_hallway(hallway):
     pi = random_policy(hallway, 21)
     H, n = 400, 15000

@@ -16,7 +16,10 @@ def _lower_limit(monkeypatch, limit: int) -> None:
     monkeypatch.setattr(sparse, "DENSE_VIEW_MAX_BYTES", limit)
 
 
-@pytest.mark.parametrize("name", ["chain", "tiger", "hallway", "random_pomdp"])
+# Full tier for Hallway (the marker tensor of 60 states); the smaller models stay fast.
+@pytest.mark.parametrize(
+    "name", ["chain", "tiger", pytest.param("hallway", marks=pytest.mark.slow), "random_pomdp"]
+)
 @pytest.mark.parametrize("variant", ["infinite", "finite", "terminal"])
 def test_sparse_path_agrees_with_the_dense_one(name, variant, monkeypatch):
     """The same model and policy with and without its dense views, entry by entry."""

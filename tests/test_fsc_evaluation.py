@@ -75,6 +75,8 @@ def test_value_vs_monte_carlo_random_pomdp(dep):
     assert abs(ret.mean() - fsc_value(model, f)) < 5 * se
 
 
+# Full tier: Hallway's Monte Carlo check (the random POMDP's stays in the fast tier)
+@pytest.mark.slow
 def test_value_vs_monte_carlo_hallway_four_nodes(hallway):
     """A partly trained 4-node controller (80 Adam steps, value far above the uniform
     policy's 0.044): 5 standard errors of 10 000 returns (truncation bias < 4e-6)."""

@@ -63,6 +63,8 @@ def test_chain_memoryless_optimum_is_the_mdp_optimum():
     assert det.best == pytest.approx(v_star, rel=1e-12)
 
 
+# Full tier: 12 ascents on Hallway and a 30-iteration SAEM run (the chain's test stays in the fast tier)
+@pytest.mark.slow
 def test_hallway_optimum_dominates_deterministic_runs_and_random_policies():
     model = hallway()
     stoch = best_stochastic_memoryless(model, n_restarts=12, seed=0)

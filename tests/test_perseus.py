@@ -186,7 +186,8 @@ def test_tiger_reaches_the_literature_optimum():
     assert res.lower_bound["b0"] <= res.upper_bound["b0"] < res.lower_bound["b0"] * 1.05
 
 
-@pytest.mark.parametrize("name", ["tiger", "hallway"])
+# Full tier for Hallway: 4,000 simulated episodes per convention on 60 states.
+@pytest.mark.parametrize("name", ["tiger", pytest.param("hallway", marks=pytest.mark.slow)])
 def test_bound_does_not_exceed_simulated_value(name):
     model = tiger() if name == "tiger" else hallway()
     res = ps.perseus(model, stages=40 if name == "tiger" else 8, n_beliefs=400, seed=0, upper_sweeps=2)

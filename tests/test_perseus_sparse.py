@@ -49,6 +49,8 @@ def noisy_ring(S: int, gamma: float = 0.9, goal: int = 3, start=(3, 10)) -> Tabu
     )
 
 
+# Full tier: a 30,000-state model
+@pytest.mark.slow
 def test_large_sparse_model_bounds_against_simulation():
     """30,000 states (dense P and R: 21.6 GB each): a few stages; the lower bound at the start does
     not exceed the simulated value of the greedy policy, nor the upper bound fall below

@@ -67,6 +67,8 @@ def rs78():
     return Rows(7, 8)
 
 
+# Full tier: builds every standard instance, up to RockSample(11,11)
+@pytest.mark.slow
 def test_sizes_of_the_standard_instances():
     for (n, k), inst in STANDARD_INSTANCES.items():
         parts = rocksample_parts(inst)

@@ -185,7 +185,8 @@ def test_theorem1_table_columns_and_identities():
     assert again["likelihood_mc"].iloc[0] != again["likelihood_mc"].iloc[1]
 
 
-@pytest.mark.parametrize("env", ["chain", "hallway"])
+# Full tier for Hallway (its Monte Carlo columns at full size); the chain stays fast.
+@pytest.mark.parametrize("env", ["chain", pytest.param("hallway", marks=pytest.mark.slow)])
 def test_mc_column_has_the_power_to_reject_a_delta_shifted_by_0002(env, hallway):
     """With the pilot-sized sample every interval is at most 2 % of p wide (half-width) and
     excludes the exact likelihood of delta -/+ 0.002 (on Hallway 4.8 % away from p at
@@ -278,6 +279,8 @@ def test_csr_sampling_tables_equal_the_dense_ones(hallway):
             np.testing.assert_array_equal(got[1], want[1])
 
 
+# Full tier: Hallway twice, with and without dense views, 2·10⁴ Monte Carlo draws each
+@pytest.mark.slow
 def test_theorem1_without_dense_views_agrees(hallway, monkeypatch):
     """The exact likelihoods, the value and the Monte Carlo estimate on the same model with
     and without its dense views; the table's identities hold on the sparse path."""
@@ -306,6 +309,8 @@ def test_theorem1_without_dense_views_agrees(hallway, monkeypatch):
     assert df["likelihood_mc"].iloc[0] == df_dense["likelihood_mc"].iloc[0]
 
 
+# Full tier: a model past the dense-view limit
+@pytest.mark.slow
 def test_theorem1_on_a_model_beyond_the_dense_view_limit(monkeypatch):
     """Grid navigation with its dense ``P`` (82 MB) over a lowered limit: the exact
     likelihood / value ratio is ``1 - gamma/delta`` and the Monte Carlo estimate lies within

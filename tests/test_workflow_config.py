@@ -170,7 +170,12 @@ def _job_counts(text: str) -> dict[str, int]:
 
 @pytest.mark.parametrize(
     ("args", "runs"),
-    [((), 8), (("--profile", "profiles/slurm"), 160), (("--config", "seeds_per_job=5"), 32)],
+    # Each case is a snakemake dry run; the local one stays in the fast tier.
+    [
+        ((), 8),
+        pytest.param(("--profile", "profiles/slurm"), 160, marks=pytest.mark.slow),
+        pytest.param(("--config", "seeds_per_job=5"), 32, marks=pytest.mark.slow),
+    ],
     ids=["local", "slurm", "five-per-job"],
 )
 def test_dry_run_plans_one_run_job_per_batch_of_seeds(tmp_path, args, runs):
