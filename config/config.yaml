@@ -103,7 +103,9 @@ fsc:
   # 0.756 with the prior to 0.8 of each stage), m = 3000 in the last 100 of 700 iterations
   # (0.754), 1000 iterations (0.760 with prior_until 0.5), an epsilon-mixture with the uniform
   # law (0.660; 0.727 with the prior), 4 restarts scored by a sampled return at iteration 50
-  # (0.762 against 0.766, prior to 0.8).
+  # (0.762 against 0.766, prior to 0.8); against prior_until 0.9 (0.767, seeds 0-9) the node laws'
+  # own step size (best 0.775; 0.761 against 0.762 over 20 seeds) and an importance-weighted
+  # epsilon mixture (0.768 at epsilon 0.05), both not merged (docs/fsc.md).
   prior_until: 0.9
   restarts: 1           # > 1: restarts scored by a sampled return at select_at (ablation below)
   select_at: 0.25
