@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -20,6 +21,11 @@ __all__ = [
     "real_type",
     "check_output_path",
     "load_env_option",
+    "StandaloneParser",
+    "fail",
+    "seeds_type",
+    "positive_int",
+    "run_commands",
 ]
 
 
@@ -160,3 +166,58 @@ def load_env_option(env: str, max_memory: int | None = None):
         return load_env(env, max_memory=max_memory)
     except (SaemReproError, OSError) as exc:
         raise ArgumentError(f"--env {env!r}: {exc}") from None
+
+
+# --------------------------------------------------------------------------------------
+# The stand-alone experiment programs (``python -m saem_repro.cli.fsc`` / ``.deep``)
+# --------------------------------------------------------------------------------------
+def fail(message: str) -> int:
+    """Print the first line of ``message`` to stderr; returns the exit status 2."""
+    print(message.splitlines()[0], file=sys.stderr)
+    return 2
+
+
+class StandaloneParser(argparse.ArgumentParser):
+    """The parser of a stand-alone program: an error is one line on stderr and exit 2."""
+
+    def error(self, message: str):
+        raise SystemExit(fail(f"{self.prog}: error: {message}"))
+
+
+def seeds_type(text: str) -> list[int]:
+    """``'a-b'`` (inclusive) or ``'a,b,c'``: a non-empty list of non-negative seeds."""
+    try:
+        if "-" in text:
+            lo, hi = (int(x) for x in text.split("-"))
+            out = list(range(lo, hi + 1))
+        else:
+            out = [int(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected 'a-b' or 'a,b,c'") from None
+    if not out or min(out) < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected non-negative seeds")
+    return out
+
+
+def positive_int(text: str) -> int:
+    """An integer > 0 (an argparse type)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {v}")
+    return v
+
+
+def run_commands(argv, parser: argparse.ArgumentParser, commands: dict, prog: str, errors: tuple) -> int:
+    """Parse ``argv`` and run ``commands[args.cmd](args)``; an exception of ``errors`` (bad
+    input found after parsing) becomes one line naming ``prog`` and the command, exit 2."""
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    try:
+        return commands[args.cmd](args)
+    except errors as exc:
+        return fail(f"{prog} {args.cmd}: error: {exc}")

@@ -18,7 +18,7 @@ import sys
 
 import pandas as pd
 
-from saem_repro.cli.fsc import _fail, _Parser, _pos, _seeds
+from saem_repro.cli.common import StandaloneParser, fail, positive_int, run_commands, seeds_type
 from saem_repro.io import write_csv, write_text_atomic
 
 __all__ = ["main"]
@@ -44,18 +44,18 @@ def _params(text: str) -> dict:
     return out
 
 
-def _parser() -> _Parser:
-    p = _Parser(prog="saem_repro.cli.deep")
-    sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+def _parser() -> StandaloneParser:
+    p = StandaloneParser(prog="saem_repro.cli.deep")
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=StandaloneParser)
     r = sub.add_parser("runs")
     for flag, kind in (("--env", str), ("--label", str), ("--algo", str), ("--setting", str)):
         r.add_argument(flag, type=kind, required=True)
     r.add_argument("--params", type=_params, default={}, help="JSON object of hyper-parameters")
-    r.add_argument("--seeds", type=_seeds, required=True)
+    r.add_argument("--seeds", type=seeds_type, required=True)
     r.add_argument("--checkpoints", type=_checkpoints, required=True)
-    r.add_argument("--train-horizon", type=_pos, default=200)
-    r.add_argument("--eval-episodes", type=_pos, default=1000)
-    r.add_argument("--eval-horizon", type=_pos, default=300)
+    r.add_argument("--train-horizon", type=positive_int, default=200)
+    r.add_argument("--eval-episodes", type=positive_int, default=1000)
+    r.add_argument("--eval-horizon", type=positive_int, default=300)
     r.add_argument("--out", required=True)
     rep = sub.add_parser("report")
     rep.add_argument("--runs", nargs="+", required=True)
@@ -69,9 +69,7 @@ def _cmd_runs(args: argparse.Namespace) -> int:
     from saem_repro.models import load_env
 
     if args.algo not in ALGOS:
-        return _fail(
-            f"saem_repro.cli.deep runs: error: --algo {args.algo!r}: expected one of {sorted(ALGOS)}"
-        )
+        return fail(f"saem_repro.cli.deep runs: error: --algo {args.algo!r}: expected one of {sorted(ALGOS)}")
     require_sb3()
     model = load_env(args.env)
     tables = []
@@ -113,14 +111,7 @@ _COMMANDS = {"runs": _cmd_runs, "report": _cmd_report}
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line (module docstring); returns the exit status (0, or 2 for bad input)."""
-    try:
-        args = _parser().parse_args(argv)
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    try:
-        return _COMMANDS[args.cmd](args)
-    except (ValueError, OSError, ImportError) as exc:
-        return _fail(f"saem_repro.cli.deep {args.cmd}: error: {exc}")
+    return run_commands(argv, _parser(), _COMMANDS, "saem_repro.cli.deep", (ValueError, OSError, ImportError))
 
 
 if __name__ == "__main__":

@@ -14,49 +14,15 @@ Every output is written atomically; bad arguments print one line and exit 2.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import pandas as pd
 
 from saem_repro.analysis.fsc_experiment import gradient_cell, markdown, plot_fsc, run_cell, summarise
+from saem_repro.cli.common import StandaloneParser, fail, positive_int, run_commands, seeds_type
 from saem_repro.io import atomic_path, write_csv, write_text_atomic
 
 __all__ = ["main"]
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):
-        raise SystemExit(_fail(f"{self.prog}: error: {message}"))
-
-
-def _fail(message: str) -> int:
-    print(message.splitlines()[0], file=sys.stderr)
-    return 2
-
-
-def _seeds(text: str) -> list[int]:
-    try:
-        if "-" in text:
-            lo, hi = (int(x) for x in text.split("-"))
-            out = list(range(lo, hi + 1))
-        else:
-            out = [int(x) for x in text.split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected 'a-b' or 'a,b,c'") from None
-    if not out or min(out) < 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected non-negative seeds")
-    return out
-
-
-def _pos(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if v <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {v}")
-    return v
 
 
 def _fraction_or_none(text: str) -> float | None:
@@ -78,23 +44,32 @@ def _required(parser: argparse.ArgumentParser, *options) -> None:
         parser.add_argument(flag, type=kind, required=True)
 
 
-def _parser() -> _Parser:
+def _parser() -> StandaloneParser:
     """The command line: the ``runs``, ``gradient`` and ``report`` subcommands."""
-    p = _Parser(prog="saem_repro.cli.fsc")
-    sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+    p = StandaloneParser(prog="saem_repro.cli.fsc")
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=StandaloneParser)
     r = sub.add_parser("runs")
-    _required(r, "--env", "--label", ("--nodes", _pos), ("--m", _pos), ("--seeds", _seeds))
-    _required(r, ("--iterations", _pos), "--schedule", ("--delta", float), "--init")
-    r.add_argument("--checkpoints", type=_pos, default=25)
+    _required(
+        r, "--env", "--label", ("--nodes", positive_int), ("--m", positive_int), ("--seeds", seeds_type)
+    )
+    _required(r, ("--iterations", positive_int), "--schedule", ("--delta", float), "--init")
+    r.add_argument("--checkpoints", type=positive_int, default=25)
     r.add_argument("--prior", type=float, default=0.0)
     r.add_argument(
         "--prior-until", type=_fraction_or_none, default=None, help="fraction of --iterations, or -"
     )
-    r.add_argument("--restarts", type=_pos, default=1)
+    r.add_argument("--restarts", type=positive_int, default=1)
     r.add_argument("--select-at", type=float, default=0.25, help="fraction of --iterations")
     _required(r, "--out")
     g = sub.add_parser("gradient")
-    _required(g, "--env", "--label", ("--nodes", _pos), ("--restarts", _pos), ("--steps", _pos))
+    _required(
+        g,
+        "--env",
+        "--label",
+        ("--nodes", positive_int),
+        ("--restarts", positive_int),
+        ("--steps", positive_int),
+    )
     _required(g, ("--lr", float), "--out")
     g.add_argument("--polish-steps", type=int, default=0, help="L-BFGS-B iterations after Adam (0: none)")
     rep = sub.add_parser("report")
@@ -139,7 +114,7 @@ def _cmd_runs(args: argparse.Namespace) -> int:
 
 def _cmd_gradient(args: argparse.Namespace) -> int:
     if not args.lr > 0:
-        return _fail(f"saem_repro.cli.fsc gradient: error: --lr {args.lr!r}: must be > 0")
+        return fail(f"saem_repro.cli.fsc gradient: error: --lr {args.lr!r}: must be > 0")
     table = gradient_cell(
         args.env, args.label, args.nodes, args.restarts, args.steps, args.lr, polish_steps=args.polish_steps
     )
@@ -175,14 +150,7 @@ _COMMANDS = {"runs": _cmd_runs, "gradient": _cmd_gradient, "report": _cmd_report
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line (module docstring); returns the exit status (0, or 2 for bad input)."""
-    try:
-        args = _parser().parse_args(argv)
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    try:
-        return _COMMANDS[args.cmd](args)
-    except (ValueError, OSError) as exc:
-        return _fail(f"saem_repro.cli.fsc {args.cmd}: error: {exc}")
+    return run_commands(argv, _parser(), _COMMANDS, "saem_repro.cli.fsc", (ValueError, OSError))
 
 
 if __name__ == "__main__":
