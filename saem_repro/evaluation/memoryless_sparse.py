@@ -97,6 +97,15 @@ class SparseMemorylessEvaluator:
         ``"auto"`` applies :func:`choose_solver` to the system's size and nonzeros.
     """
 
+    @classmethod
+    def from_model(cls, model, r, solver: str = "auto") -> SparseMemorylessEvaluator:
+        """The evaluator of ``model`` (a :class:`~saem_repro.models.tabular.TabularModel`)
+        straight from its sparse blocks, with the ``(S, A)`` expected rewards ``r``: no
+        dense view is read."""
+        return cls(
+            model.transition_blocks(), model.observation_blocks(), r, model.start, model.discount, solver
+        )
+
     def __init__(self, P, O, r, start, gamma: float, solver: str = "auto") -> None:
         if solver not in SOLVERS:
             raise ValueError(f"solver: expected one of {', '.join(SOLVERS)}, got {solver!r}")

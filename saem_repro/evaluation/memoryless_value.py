@@ -76,14 +76,7 @@ class MemorylessEvaluator:
             self.reduction = "sparse" if model.is_pomdp else "mdp"
             self._start = np.array(model.start)
             self._Z0 = model.initial_observation if model.is_pomdp else None
-            self._sparse = SparseMemorylessEvaluator(
-                model.transition_blocks(),
-                model.observation_blocks(),
-                self._r,
-                model.start,
-                self.gamma,
-                solver=solver,
-            )
+            self._sparse = SparseMemorylessEvaluator.from_model(model, self._r, solver)
             self.solver = self._sparse.solver
             return
         self._P = np.array(model.P)  # (A, S, S)

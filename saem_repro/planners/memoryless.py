@@ -92,14 +92,7 @@ class MemorylessGradient:
         if not model.has_dense_view:
             require_discounted(model, "the memoryless gradient")
             self.reduction = "sparse" if model.is_pomdp else "mdp"
-            self._sparse = SparseMemorylessEvaluator(
-                model.transition_blocks(),
-                model.observation_blocks(),
-                self._r,
-                model.start,
-                self.gamma,
-                solver,
-            )
+            self._sparse = SparseMemorylessEvaluator.from_model(model, self._r, solver)
             return
         self.reduction = MemorylessEvaluator(model, rewards).reduction
         self._P = np.array(model.P)  # (A, S, S)
