@@ -57,7 +57,7 @@ from saem_repro.sampling.bundles import (
     FscTables,
 )
 from saem_repro.sampling.kernels import _n_blocks, block_range
-from saem_repro.sampling.lanes import block_plan, finish_events, lane_geometry, make_lanes
+from saem_repro.sampling.lanes import block_plan, draw_transition, finish_events, lane_geometry, make_lanes
 from saem_repro.sampling.rng import next_word
 from saem_repro.sampling.tables import (
     _joint_csr,
@@ -154,10 +154,7 @@ def _fsc_step(me, tr, pe, geo, ratio, lane, bufs, checked):
     pi_buf, eta_buf, w_buf = bufs
     succ, rw = tr
     n_states = geo[0]
-    w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
-    row = a * n_states + s
-    k = draw_packed_entry(me, geo[4] + row * geo[5], geo[5], w)
-    s2 = np.uint64(succ[k])
+    k, s2, r0, r1, r2, r3 = draw_transition(me, succ, geo, s, a, r0, r1, r2, r3)
     pos = base + np.uint64(t)
     n_obs = geo[20]
     pi_buf[pos] = np.int32(((n * n_obs + x) << geo[10]) | a)

@@ -2,7 +2,7 @@
 lock-step loop (:func:`make_lanes`) that every policy kind's blocks run on
 (:mod:`saem_repro.sampling.kernels`, "How a policy representation plugs in").
 
-:func:`lane_geometry`, :func:`start_lane` and :func:`step_lane` are public: the
+:func:`lane_geometry`, :func:`start_lane`, :func:`step_lane` and :func:`draw_transition` are public: the
 finite-state-controller kernel builds on them and the benchmarks' step floor
 (``benchmarks/naive_kernel.py``) runs :func:`step_lane` without the loop's bookkeeping.
 """
@@ -82,6 +82,18 @@ def _first_input(me, pe, geo, s, r0, r1, r2, r3):
 
 
 @njit(cache=True, _nrt=False, inline="always")
+def draw_transition(me, succ, geo, s, a, r0, r1, r2, r3):
+    """``(k, s_{t+1}, rng)``: the position ``k`` of the transition drawn from row
+    ``(u_t, s_t)`` of the packed table (its successor ``succ[k]``; its reward is at ``k``
+    of the aligned rewards), one word of the lane's stream. Shared by every policy kind's
+    step."""
+    w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
+    row = a * geo[0] + s
+    k = draw_packed_entry(me, geo[4] + row * geo[5], geo[5], w)
+    return k, np.uint64(succ[k]), r0, r1, r2, r3
+
+
+@njit(cache=True, _nrt=False, inline="always")
 def step_lane(me, tr, pe, geo, ratio, lane, bufs, checked):
     """Advance one lane by one env step.
 
@@ -104,10 +116,7 @@ def step_lane(me, tr, pe, geo, ratio, lane, bufs, checked):
     xu_buf, w_buf = bufs
     succ, rw = tr
     n_states = geo[0]
-    w, r0, r1, r2, r3 = next_word(r0, r1, r2, r3)
-    row = a * n_states + s
-    k = draw_packed_entry(me, geo[4] + row * geo[5], geo[5], w)
-    s2 = np.uint64(succ[k])
+    k, s2, r0, r1, r2, r3 = draw_transition(me, succ, geo, s, a, r0, r1, r2, r3)
     pos = base + np.uint64(t)
     xu_buf[pos] = np.int32((x << geo[10]) | a)
     w_buf[pos] = bpow * rw[k]
