@@ -123,9 +123,66 @@ def _umask() -> int:
 
 
 def write_csv(frame, path: str | os.PathLike) -> None:
-    """Write a pandas DataFrame to ``path`` as csv atomically, floats round-trippable."""
+    """Write a pandas DataFrame to ``path`` as csv atomically, floats round-trippable
+    (``%.17g``). A wide frame (more than :data:`WIDE_COLUMNS` columns: ``alpha.csv`` of a
+    large model) whose columns are int64, float64 without NaN, or strings only is formatted
+    row by row, the same bytes as pandas' ``to_csv`` in a fraction of its time."""
     with atomic_path(path) as tmp:
-        frame.to_csv(tmp, index=False, float_format="%.17g")
+        if frame.shape[1] > WIDE_COLUMNS and _plain_columns(frame):
+            _write_wide_csv(frame, tmp)
+        else:
+            frame.to_csv(tmp, index=False, float_format="%.17g")
+
+
+#: Columns beyond which :func:`write_csv` formats rows itself: pandas' writer handles a
+#: frame of 10^5 columns one row per chunk, about 8 us a value.
+WIDE_COLUMNS = 1024
+
+
+def _plain_columns(frame) -> bool:
+    """Whether every column is int64, float64 without NaN, or holds strings only."""
+    import numpy as np
+
+    dtypes = frame.dtypes.to_numpy()
+    floats = np.array([d == np.float64 for d in dtypes], dtype=bool)
+    if np.isnan(frame.iloc[:, np.flatnonzero(floats)].to_numpy()).any():
+        return False
+    for j in np.flatnonzero(~floats):
+        col = frame.iloc[:, j]
+        if col.dtype != np.int64 and not all(isinstance(v, str) for v in col):
+            return False
+    return True
+
+
+def _write_wide_csv(frame, tmp: Path) -> None:
+    """Rows of ``frame`` (plain columns, :func:`_plain_columns`) as pandas writes them:
+    the csv module's minimal quoting, ``\\n`` line ends, floats as ``%.17g`` (never
+    quoted), integers and strings as themselves."""
+    import numpy as np
+
+    floats = [d == np.float64 for d in frame.dtypes]
+    cells = np.empty(frame.shape, dtype=object)
+    at = np.flatnonzero(floats)
+    values = frame.iloc[:, at].to_numpy()
+    text = np.array(list(map("%.17g".__mod__, values.ravel().tolist())), dtype=object)
+    cells[:, at] = text.reshape(values.shape)
+    for j in np.flatnonzero(np.logical_not(floats)):
+        cells[:, j] = [_csv_field(str(v)) for v in frame.iloc[:, j]]
+    lines = [",".join(_csv_field(str(c)) for c in frame.columns)]
+    lines.extend(",".join(row) for row in cells.tolist())
+    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        fh.write("\n".join(lines) + "\n")
+
+
+def _csv_field(text: str) -> str:
+    """``text`` as a field of a csv row, quoted as the csv module quotes it in a row of
+    several fields (minimal quoting, ``\\n`` line ends: pandas' ``to_csv`` writer)."""
+    import csv
+    import io
+
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n", quoting=csv.QUOTE_MINIMAL).writerow([text, ""])
+    return buf.getvalue()[:-2]
 
 
 def write_table(frame, path: str | os.PathLike) -> None:

@@ -71,3 +71,31 @@ def test_write_table_writes_what_pandas_writes_by_suffix(tmp_path):
     with pytest.raises(ValueError, match=r"expected a \.parquet or \.csv file"):
         write_table(frame, tmp_path / "table.tsv")
     assert not (tmp_path / "table.tsv").exists()
+
+
+@pytest.mark.parametrize("with_nan", [False, True])
+def test_write_csv_of_a_wide_frame_is_what_pandas_writes(tmp_path, monkeypatch, with_nan):
+    """A frame wider than WIDE_COLUMNS (an alpha.csv of a large model) takes the row
+    formatter: the same bytes as pandas' to_csv, including quoted names, -0.0, inf and
+    subnormals; a NaN sends it back to pandas (whose empty field it then writes)."""
+    import numpy as np
+
+    from saem_repro.io import WIDE_COLUMNS
+
+    rng = np.random.default_rng(0)
+    values = rng.normal(size=(8, WIDE_COLUMNS + 5)) * 10.0 ** rng.integers(
+        -20, 20, size=(8, WIDE_COLUMNS + 5)
+    )
+    values[0, :4] = [-0.0, np.inf, 5e-324, 1e300]
+    if with_nan:
+        values[1, 2] = np.nan
+    frame = pd.DataFrame(values, columns=[f"s:{i}" for i in range(values.shape[1])])
+    frame.insert(0, "name", ['a,"b"', "", " c ", "d\ne", "e\rf", "'g'", "plain", 'x"y'])
+    frame.insert(0, "action", np.arange(8, dtype=np.int64) - 3)
+    frame.insert(5, 'odd, "label"', np.arange(8, dtype=np.int64))
+    to_csv = pd.DataFrame.to_csv
+    if not with_nan:  # the row formatter, not pandas, writes it
+        monkeypatch.setattr(pd.DataFrame, "to_csv", None)
+    write_csv(frame, tmp_path / "wide.csv")
+    to_csv(frame, tmp_path / "ref.csv", index=False, float_format="%.17g")
+    assert (tmp_path / "wide.csv").read_bytes() == (tmp_path / "ref.csv").read_bytes()
