@@ -245,32 +245,35 @@ def _argmax_dot(alphaT, n_alpha, b, supp, n_supp, tmp):
 
 
 @njit(cache=True)
-def _values(beliefs, b_ptr, b_idx, alphas, n_alpha):
-    """``max_i b . alpha_i`` and its argmax for every belief (CSR supports)."""
+def _values(beliefs, b_lo, b_hi, b_idx, alphas, n_alpha):
+    """``max_i b . alpha_i`` and its argmax for every belief, row ``k`` read over the
+    states ``b_idx[b_lo[k]:b_hi[k]]`` (:func:`~.sparse._belief_supports`)."""
     n = beliefs.shape[0]
     vals = np.empty(n)
     arg = np.zeros(n, dtype=np.int64)
     alphaT = np.ascontiguousarray(alphas[:n_alpha].T)
     tmp = np.empty(n_alpha)
     for k in range(n):
-        lo = b_ptr[k]
-        hi = b_ptr[k + 1]
+        lo = b_lo[k]
+        hi = b_hi[k]
         vals[k], arg[k] = _argmax_dot(alphaT, n_alpha, beliefs[k], b_idx[lo:hi], hi - lo, tmp)
     return vals, arg
 
 
 @njit(cache=True)
-def _perseus_stage(beliefs, b_ptr, b_idx, alphas, actions, order, model):
+def _perseus_stage(beliefs, b_lo, b_hi, b_idx, alphas, actions, order, model):
     """One Perseus stage over the belief set: ``(vectors, actions, witnesses, n_backups)``.
 
     Beliefs are visited in ``order`` (a random permutation), skipping those already
     improved; this draws uniformly from the not-yet-improved set as the paper does.
+    Row ``k`` is read over ``b_idx[b_lo[k]:b_hi[k]]`` (:func:`~.sparse._belief_supports`);
+    a backup works on the belief's support (its positive entries, ascending).
     ``model`` is :attr:`SparseModel.kernel_args`.
     """
     S, A, n_obs, gamma, r, p_ptr, p_idx, p_val, o_ptr, o_idx, o_val = model
     n_b = beliefs.shape[0]
     n_alpha = alphas.shape[0]
-    vold, arg = _values(beliefs, b_ptr, b_idx, alphas, n_alpha)
+    vold, arg = _values(beliefs, b_lo, b_hi, b_idx, alphas, n_alpha)
     fallback = _fallback_successors(alphas, n_alpha, S, A, n_obs, o_ptr, o_idx, o_val)
     vnew = np.full(n_b, NEG_INF)
     new = np.empty((n_b, S))
@@ -281,14 +284,19 @@ def _perseus_stage(beliefs, b_ptr, b_idx, alphas, actions, order, model):
     alphaT = np.ascontiguousarray(alphas.T)
     ws = _backup_workspace(S, n_obs, n_alpha)
     succ = np.empty(n_obs, dtype=np.int64)
+    supp_ws = np.empty(S, dtype=np.int64)
     for k in range(n_b):
         idx = order[k]
         if vnew[idx] >= vold[idx]:
             continue
         b = beliefs[idx]
-        lo = b_ptr[idx]
-        ns = b_ptr[idx + 1] - lo
-        supp = b_idx[lo : lo + ns]
+        lo = b_lo[idx]
+        ns = b_hi[idx] - lo
+        if ns == S:  # a row read over all states: its support proper
+            ns = _support(b, supp_ws)
+            supp = supp_ws[:ns]
+        else:
+            supp = b_idx[lo : lo + ns]
         vec = new[n_new]
         a = _backup(b, supp, ns, alphas, alphaT, n_alpha, fallback, model, ws, succ, vec)
         n_backups += 1
@@ -301,7 +309,7 @@ def _perseus_stage(beliefs, b_ptr, b_idx, alphas, actions, order, model):
         new_wit[n_new] = idx
         for j in range(n_b):
             if vnew[j] < vold[j]:
-                v = _dot_sparse(vec, beliefs[j], b_idx[b_ptr[j] : b_ptr[j + 1]], b_ptr[j + 1] - b_ptr[j])
+                v = _dot_sparse(vec, beliefs[j], b_idx[b_lo[j] : b_hi[j]], b_hi[j] - b_lo[j])
                 if v > vnew[j]:
                     vnew[j] = v
         n_new += 1

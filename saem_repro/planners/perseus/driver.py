@@ -23,8 +23,8 @@ from saem_repro.planners.perseus.graph import _evaluate_graph, _graph_successors
 from saem_repro.planners.perseus.simulate import simulate_greedy
 from saem_repro.planners.perseus.sparse import (
     SparseModel,
+    _belief_supports,
     _check_beliefs,
-    _csr_support,
     _graph_args,
     _kernel_args_no_ao,
     sparse_model,
@@ -73,9 +73,10 @@ def bounds_at_start(model: TabularModel, alphas: np.ndarray, Q: np.ndarray | Non
     }
 
 
-def _prune(B, b_ptr, b_idx, vecs, acts, wits, extra_beliefs):
-    """Keep the vectors that are best at some belief of ``B`` or of ``extra_beliefs``."""
-    _, arg = _values(B, b_ptr, b_idx, vecs, vecs.shape[0])
+def _prune(B, supports, vecs, acts, wits, extra_beliefs):
+    """Keep the vectors that are best at some belief of ``B`` (read over ``supports``,
+    :func:`~.sparse._belief_supports`) or of ``extra_beliefs``."""
+    _, arg = _values(B, *supports, vecs, vecs.shape[0])
     keep = set(arg.tolist())
     keep.update(np.argmax(extra_beliefs @ vecs.T, axis=1).tolist())
     idx = np.array(sorted(keep), dtype=np.int64)
@@ -189,15 +190,16 @@ def _run_stages(run, model: TabularModel, rng, stages, seconds, clocks, progress
 
 
 class _StageRun:
-    """The state Perseus stages carry: the belief set ``B`` (n, S) with its CSR supports,
-    the current vectors ``vecs`` (k, S), their actions and witness beliefs, starting from
-    the blind policies; ``extra`` are the start beliefs (both conventions), where pruning
-    keeps the best vector too."""
+    """The state Perseus stages carry: the belief set ``B`` (n, S) with the states each
+    row is read over (:func:`~.sparse._belief_supports`), the current vectors ``vecs``
+    (k, S), their actions and witness beliefs, starting from the blind policies;
+    ``extra`` are the start beliefs (both conventions), where pruning keeps the best
+    vector too."""
 
     def __init__(self, sm: SparseModel, B: np.ndarray, model: TabularModel, policy_iteration: bool):
         self.sm = sm
         self.B = B
-        self.b_ptr, self.b_idx = _csr_support(B)
+        self.supports = _belief_supports(B)
         starts, _ = start_beliefs(model)
         self.extra = np.vstack([starts, np.asarray(model.start)[None, :]])
         self.vecs, self.acts = blind_policy_vectors(model)
@@ -211,7 +213,7 @@ class _StageRun:
         with the stage's policy-graph values ``W - err`` (each a lower bound), pruned.
         Returns ``(backups, graph error bound)`` (NaN without policy iteration)."""
         new, new_act, new_wit, n_backups = _perseus_stage(
-            self.B, self.b_ptr, self.b_idx, self.vecs, self.acts, order, self.ka
+            self.B, *self.supports, self.vecs, self.acts, order, self.ka
         )
         graph_err = np.nan
         if self.policy_iteration:
@@ -235,8 +237,7 @@ class _StageRun:
             graph_err = err
             vecs, self.acts, self.wits = _prune(
                 self.B,
-                self.b_ptr,
-                self.b_idx,
+                self.supports,
                 np.vstack([new, W]),
                 np.concatenate([new_act, new_act]),
                 np.concatenate([new_wit, new_wit]),
@@ -282,9 +283,9 @@ def warm_perseus_kernels() -> None:
     sm = sparse_model(m)
     ka = _kernel_args_no_ao(sm)
     B = np.array([[0.5, 0.5], [0.85, 0.15]])
-    b_ptr, b_idx = _csr_support(B)
     vecs, acts = blind_policy_vectors(m)
-    new, new_act, new_wit, _ = _perseus_stage(B, b_ptr, b_idx, vecs, acts, np.arange(2, dtype=np.int64), ka)
+    order = np.arange(2, dtype=np.int64)
+    new, new_act, new_wit, _ = _perseus_stage(B, *_belief_supports(B), vecs, acts, order, ka)
     succ = _graph_successors(B, new_wit, new_act, new, *ka)
     _evaluate_graph(new.copy(), new_act, succ, 1e-6, 10, *_graph_args(sm))
     _backup_many(B, vecs, *ka)
@@ -292,4 +293,5 @@ def warm_perseus_kernels() -> None:
     sawtooth_upper_bound(sm, B, max_sweeps=1)
     sawtooth_at(B, B, np.zeros(2), np.zeros(2), np.zeros((2, 3)))
     simulate_greedy(m, vecs, acts, n_episodes=2, horizon=2)
+    collect_beliefs(m, 4, seed=0, dense=False)  # the large models' kernels
     _WARM = True

@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from saem_repro.errors import ArgumentError
 from saem_repro.models.sparse import DENSE_VIEW_MAX_BYTES, dense_bytes
@@ -172,6 +173,60 @@ def _graph_args(sm: SparseModel) -> tuple:
     return (sm.S, sm.gamma, sm.r, sm.p_ptr, sm.p_idx, sm.p_val, sm.o_ptr, sm.o_idx, sm.o_val)
 
 
+@njit(cache=True)
+def _support_counts(B):
+    """Number of positive entries of each row of ``B`` (n, S)."""
+    counts = np.zeros(B.shape[0], dtype=np.int64)
+    for k in range(B.shape[0]):
+        c = 0
+        for s in range(B.shape[1]):
+            if B[k, s] > 0.0:
+                c += 1
+        counts[k] = c
+    return counts
+
+
+@njit(cache=True)
+def _fill_support(B, ptr, idx):
+    """``idx[ptr[k]:ptr[k + 1]]`` = the positive entries' columns of row ``k``, ascending."""
+    for k in range(B.shape[0]):
+        j = ptr[k]
+        for s in range(B.shape[1]):
+            if B[k, s] > 0.0:
+                idx[j] = s
+                j += 1
+
+
 def _csr_support(B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    ptr, idx, _ = _csr(B)
+    """``(ptr (n + 1,), idx (nnz,))``: the CSR supports of the rows of ``B`` (n, S), the
+    columns of positive entries ascending (:func:`_csr`'s), in ``8 (n + 1 + nnz)`` bytes
+    and no temporary of ``B``'s size."""
+    B = np.ascontiguousarray(B, dtype=np.float64)
+    ptr = np.zeros(B.shape[0] + 1, dtype=np.int64)
+    np.cumsum(_support_counts(B), out=ptr[1:])
+    idx = np.empty(int(ptr[-1]), dtype=np.int64)
+    _fill_support(B, ptr, idx)
     return ptr, idx
+
+
+#: Share of the belief set's entries above which :func:`_belief_supports` stores no
+#: supports: their indices (8 bytes each) would cost more memory than a scan of the
+#: dense rows costs time (beliefs of a 10^5-state grid hold about half the states).
+SUPPORT_DENSITY = 0.25
+
+
+def _belief_supports(B: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(lo (n,), hi (n,), idx)``: row ``k`` of ``B`` (n, S) is read over the states
+    ``idx[lo[k]:hi[k]]``. Sparse rows (at most :data:`SUPPORT_DENSITY` of the entries
+    positive) get their CSR supports; otherwise every row reads all ``S`` states
+    (``idx = arange(S)``), which gives the same sums: the zero entries add ``+-0.0``
+    to a sum that starts at ``+0.0``."""
+    counts = _support_counts(B)
+    n, S = B.shape
+    if counts.sum() > SUPPORT_DENSITY * n * S:
+        return np.zeros(n, dtype=np.int64), np.full(n, S, dtype=np.int64), np.arange(S, dtype=np.int64)
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(counts, out=ptr[1:])
+    idx = np.empty(int(ptr[-1]), dtype=np.int64)
+    _fill_support(B, ptr, idx)
+    return ptr[:-1].copy(), ptr[1:].copy(), idx
