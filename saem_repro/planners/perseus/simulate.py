@@ -77,20 +77,44 @@ def _start_belief(sim, with_o0, b, s0, s1, s2_, s3):
 
 
 @njit(cache=True)
-def _belief_update(b, supp, ns, a, o, S, o_ptr, o_idx, o_val, p_ptr, p_idx, p_val, pa, mark, touched):
+def _belief_update(b, supp, ns, a, o, S, n_obs, oc_ptr, oc_idx, oc_val, p_ptr, p_idx, p_val, ws, ordered):
     """``b <- tau(b, a, o)``, ``b'(s') ∝ O[a, s', o] sum_s b(s) P[a, s, s']``, in place on
-    the support ``supp[:ns]``; returns the new support size (``supp`` rewritten)."""
+    the support ``supp[:ns]``; returns the new support size (``supp`` rewritten).
+
+    ``O[a, :, o]`` is column ``a * n_obs + o`` of the observation CSC
+    (:func:`_observation_columns`), scattered into the zeroed ``(S,)`` workspace ``ocol``
+    for the step: ``|column| + |touched|`` work with no search per state. ``ws`` is
+    ``(pa, mark, touched, ocol)``. With ``ordered`` the new support is ascending (the
+    next step then reads the model's rows in memory order: twice as fast on a wide
+    belief of 10^5 states); otherwise it is in the order states were first reached,
+    the arithmetic of small models' regression data."""
+    pa, mark, touched, ocol = ws
     n_t = _propagate(b, supp, ns, a, S, p_ptr, p_idx, p_val, pa, mark, touched)
+    col = a * n_obs + o
+    for j in range(oc_ptr[col], oc_ptr[col + 1]):
+        ocol[oc_idx[j]] = oc_val[j]
     for k in range(ns):
         b[supp[k]] = 0.0
     total = 0.0
     for t in range(n_t):
         s2 = touched[t]
-        v = pa[s2] * O_entry(o_ptr, o_idx, o_val, a * S + s2, o)
+        v = pa[s2] * ocol[s2]
         b[s2] = v
         total += v
+    for j in range(oc_ptr[col], oc_ptr[col + 1]):
+        ocol[oc_idx[j]] = 0.0
     _clear(pa, mark, touched, n_t)
     ns = 0
+    if ordered and 8 * n_t > S:  # a wide belief: its support ascending, by one scan
+        for t in range(n_t):
+            b[touched[t]] /= total
+        for s2 in range(S):
+            if b[s2] > 0.0:
+                supp[ns] = s2
+                ns += 1
+        return ns
+    if ordered:
+        touched[:n_t].sort()
     for t in range(n_t):
         s2 = touched[t]
         if b[s2] > 0.0:
@@ -100,21 +124,34 @@ def _belief_update(b, supp, ns, a, o, S, o_ptr, o_idx, o_val, p_ptr, p_idx, p_va
     return ns
 
 
+def _observation_columns(sm) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The observation CSR by columns: ``(ptr (A*n_obs + 1,), idx, val)``, column
+    ``a * n_obs + o`` listing the ``s'`` with ``O[a, s', o] > 0`` in ascending order and
+    those entries (the same numbers as the rows)."""
+    rows = np.repeat(np.arange(sm.o_ptr.size - 1, dtype=np.int64), np.diff(sm.o_ptr))
+    key = (rows // sm.S) * sm.n_obs + sm.o_idx
+    order = np.argsort(key, kind="stable")  # rows ascend, so s' ascends within a column
+    ptr = np.zeros(sm.A * sm.n_obs + 1, dtype=np.int64)
+    np.cumsum(np.bincount(key, minlength=sm.A * sm.n_obs), out=ptr[1:])
+    return ptr, np.ascontiguousarray((rows % sm.S)[order]), np.ascontiguousarray(sm.o_val[order])
+
+
 @njit(cache=True)
 def _simulate_block(lo, hi, key, horizon, with_o0, alphas, alpha_actions, sim, out):
     """Episodes ``lo .. hi - 1`` of :func:`_simulate_kernel` into ``out[lo:hi]``; ``sim``
     is the tuple :func:`simulate_greedy` builds (start CSR row and dense start,
     first-observation CSR, transition rewards on the support, ``S``, ``gamma``,
-    transition and observation CSR)."""
-    rewards, S, gamma, p_ptr, p_idx, p_val, o_ptr, o_idx, o_val = sim[7:]
+    transition and observation CSR, ``n_obs``, the observation CSC of
+    :func:`_observation_columns`, and whether supports are kept ascending: models too
+    large for dense views)."""
+    rewards, S, gamma, p_ptr, p_idx, p_val, o_ptr, o_idx, o_val = sim[7:16]
+    n_obs, oc_ptr, oc_idx, oc_val, ordered = sim[16:]
     n_alpha = alphas.shape[0]
     alphaT = np.ascontiguousarray(alphas.T)
     tmp = np.empty(n_alpha)
     b = np.zeros(S)
     supp = np.empty(S, dtype=np.int64)
-    pa = np.zeros(S)
-    mark = np.zeros(S, dtype=np.bool_)
-    touched = np.empty(S, dtype=np.int64)
+    ws = (np.zeros(S), np.zeros(S, dtype=np.bool_), np.empty(S, dtype=np.int64), np.zeros(S))
     for i in range(lo, hi):
         s0, s1, s2_, s3 = stream_state(key, i)
         s, s0, s1, s2_, s3 = _start_belief(sim, with_o0, b, s0, s1, s2_, s3)
@@ -135,7 +172,7 @@ def _simulate_block(lo, hi, key, horizon, with_o0, alphas, alpha_actions, sim, o
             o = _draw(o_ptr, o_idx, o_val, a * S + s_next, u)
             s = s_next
             ns = _belief_update(
-                b, supp, ns, a, o, S, o_ptr, o_idx, o_val, p_ptr, p_idx, p_val, pa, mark, touched
+                b, supp, ns, a, o, S, n_obs, oc_ptr, oc_idx, oc_val, p_ptr, p_idx, p_val, ws, ordered
             )
         out[i] = ret
 
@@ -245,7 +282,17 @@ def _simulate_returns(model, alphas, actions, n_episodes, seed, convention, hori
     # them), the first-observation CSR, then the model (see _simulate_block).
     start_dense = np.where(sm.start > 0.0, sm.start, 0.0)
     sim = (*_csr(sm.start[None, :]), start_dense, sm.z_ptr, sm.z_idx, sm.z_val, sm.rewards, sm.S, sm.gamma)
-    sim = sim + (sm.p_ptr, sm.p_idx, sm.p_val, sm.o_ptr, sm.o_idx, sm.o_val)
+    sim = sim + (
+        sm.p_ptr,
+        sm.p_idx,
+        sm.p_val,
+        sm.o_ptr,
+        sm.o_idx,
+        sm.o_val,
+        sm.n_obs,
+        *_observation_columns(sm),
+        not sm.has_dense_view,
+    )
     if deadline is None:
         return _simulate_kernel(key, int(n_episodes), H, convention == "o0", al, acts, sim), H
     out = np.empty(int(n_episodes))
