@@ -6,11 +6,15 @@ import hashlib
 
 import numpy as np
 import scipy.sparse
+from numba import njit
 
 from saem_repro.errors import check_int
 from saem_repro.models.sparse import entry_keys
 from saem_repro.models.tabular import TabularModel
+from saem_repro.planners.perseus.backup import _support
 from saem_repro.planners.perseus.bounds import fast_informed_bound
+from saem_repro.planners.perseus.simulate import _belief_update, _observation_columns
+from saem_repro.planners.perseus.sparse import sparse_model
 
 
 def start_beliefs(model: TabularModel) -> tuple[np.ndarray, np.ndarray]:
@@ -85,15 +89,18 @@ class _DenseSteps:
 
 
 class _SparseSteps:
-    """Belief-set simulation on the CSR matrices: each step costs the transitions out of
-    the belief's support and ``O(S)`` for the new dense belief row."""
+    """Belief-set simulation on the CSR matrices, in Numba kernels: each step costs the
+    transitions out of the belief's support and ``O(S)`` scans of the dense belief row."""
 
     def __init__(self, model: TabularModel):
-        self.S = model.n_states
+        self.S = S = model.n_states
         self.P = model.transitions
         self.obs = model.observations
+        self.sm = sparse_model(model)
+        self.columns = _observation_columns(self.sm)
+        self.supp = np.empty(S, dtype=np.int64)
+        self.ws = (np.zeros(S), np.zeros(S, dtype=np.bool_), np.empty(S, dtype=np.int64), np.zeros(S))
         if self.obs is not None:
-            self.obs_keys = entry_keys(self.obs)
             Z0 = scipy.sparse.csr_array(np.asarray(model.initial_observation))
             Z0.sort_indices()
             self.Z0, self.z_keys = Z0, entry_keys(Z0)
@@ -122,25 +129,38 @@ class _SparseSteps:
         return b / b.sum()
 
     def greedy(self, b: np.ndarray, Q: np.ndarray) -> int:
-        supp = np.flatnonzero(b)
-        return int(np.argmax(b[supp] @ Q[supp]))
+        ns = _support(b, self.supp)
+        return int(_greedy_action(b, self.supp, ns, Q))
 
     def step(self, rng, b: np.ndarray, s: int, a: int) -> tuple[np.ndarray, int]:
-        """As :meth:`_DenseSteps.step`, from the rows ``a*S + supp(b)`` of ``P``."""
+        """As :meth:`_DenseSteps.step` (the same draws), the update ``b`` in place from the
+        rows ``a*S + supp(b)`` of ``P`` and the column ``o`` of ``O[a]``
+        (:func:`~.simulate._belief_update`)."""
         S = self.S
         s = self._row_draw(rng, self.P, a * S + s)
         o = s if self.obs is None else self._row_draw(rng, self.obs, a * S + s)
-        supp = np.flatnonzero(b)
-        pa = b[supp] @ self.P[a * S + supp]  # (S,): sum_s b(s) P[a, s, :]
-        t = np.flatnonzero(pa)
-        new = np.zeros(S)
-        o_vals = (
-            (t == o).astype(float)
-            if self.obs is None
-            else self._lookup(self.obs, self.obs_keys, a * S + t, o)
+        ns = _support(b, self.supp)
+        sm = self.sm
+        _belief_update(
+            b, self.supp, ns, a, o, S, sm.n_obs, *self.columns, sm.p_ptr, sm.p_idx, sm.p_val, self.ws, True
         )
-        new[t] = pa[t] * o_vals
-        return new / new.sum(), s
+        return b, s
+
+
+@njit(cache=True)
+def _greedy_action(b, supp, ns, Q):
+    """``argmax_a sum_s b(s) Q[s, a]`` over the support ``supp[:ns]`` (first on ties)."""
+    best = -np.inf
+    arg = 0
+    for a in range(Q.shape[1]):
+        acc = 0.0
+        for k in range(ns):
+            s = supp[k]
+            acc += b[s] * Q[s, a]
+        if acc > best:
+            best = acc
+            arg = a
+    return arg
 
 
 def collect_beliefs(
