@@ -22,6 +22,7 @@ __all__ = [
     "resolve_profile",
     "output_dirs",
     "env_file",
+    "model_source",
     "env_discount",
     "resolve_delta",
     "run_targets",
@@ -163,6 +164,28 @@ def env_file(env: str, spec: dict) -> str | None:
     if env in GENERATED_MODELS:
         return f"data/{env}.pomdp"
     return None
+
+
+def model_source(source: str, key: str, shared: str) -> str | None:
+    """The model a ``source`` entry (``fsc.envs``, ``deep.envs``) names, as the command
+    line's ``--env`` takes it: a built-in name (:data:`ENV_NAMES`), a generated family's
+    spec (``rocksample:N,K``, ``gridnav:SIDE``: built in code, no file) or a ``.pomdp``
+    path, ``{shared}`` replaced by ``shared``. None for a path that does not exist (the
+    workflow skips that env); :class:`ConfigError` naming ``key`` for a family spec with
+    bad parameters.
+    """
+    import os
+
+    from saem_repro.errors import ArgumentError
+    from saem_repro.models.registry import find_experiment
+
+    source = source.replace("{shared}", shared)
+    try:
+        if find_experiment(source) is not None:
+            return source
+    except ArgumentError as exc:
+        raise ConfigError(f"config key '{key}': {exc}") from None
+    return source if os.path.isfile(source) else None
 
 
 def env_discount(env: str, spec: dict) -> float:

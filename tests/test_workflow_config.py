@@ -220,3 +220,22 @@ def test_gather_copies_each_seed_file_and_its_sidecar_byte_for_byte(tmp_path):
     ]  # no temporary left behind
     with pytest.raises(FileNotFoundError, match="seed2.parquet"):
         gather_seed_files(batches, [tmp_path / "m10" / "seed2.parquet"])
+
+
+def test_model_source_takes_built_in_names_family_specs_and_existing_files(tmp_path):
+    """fsc.envs / deep.envs sources: what --env takes. A family spec is a model built in
+    code (no file to find), a bad one is refused naming the key, an absent file is None."""
+    from saem_repro.workflow_config import model_source
+
+    shared = str(tmp_path)
+    (tmp_path / "m.pomdp").write_text("discount: 0.9\n")
+    assert model_source("hallway", "fsc.envs.h.source", shared) == "hallway"
+    assert model_source("rocksample:7,8", "fsc.envs.r.source", shared) == "rocksample:7,8"
+    assert model_source("gridnav:317", "deep.envs.0.source", shared) == "gridnav:317"
+    assert model_source("{shared}/m.pomdp", "k", shared) == f"{shared}/m.pomdp"
+    assert model_source("{shared}/absent.pomdp", "k", shared) is None
+    assert model_source("{shared}/rocksample", "k", shared) is None  # a path, not a spec
+    bad_specs = (("gridnav:1", "SIDE must be in"), ("rocksample:7", "expected rocksample:N,K"))
+    for bad, why in bad_specs + (("rocksample", "expected rocksample:N,K"),):
+        with pytest.raises(ConfigError, match=rf"^config key 'fsc.envs.g.source': env '{bad}': {why}"):
+            model_source(bad, "fsc.envs.g.source", shared)

@@ -8,14 +8,15 @@ DEEP = config.get("deep", {})
 
 
 def _deep_envs():
-    """Envs whose model is available (as _fsc_envs: built-in names or files that exist)."""
-    from saem_repro.models import ENV_NAMES
+    """Envs whose model is available (as _fsc_envs: built-in names, family specs or files
+    that exist)."""
+    from saem_repro.workflow_config import model_source
 
     shared = os.environ.get("SAEM_REPRO_SHARED_DATA", os.path.join("..", "shared", "data"))
     out = {}
-    for spec in DEEP.get("envs", []):
-        source = spec["source"].replace("{shared}", shared)
-        if source in ENV_NAMES or os.path.isfile(source):
+    for i, spec in enumerate(DEEP.get("envs", [])):
+        source = model_source(spec["source"], f"deep.envs.{i}.source", shared)
+        if source is not None:
             out[spec["name"]] = source
         else:
             print(f"deep: skipping env {spec['name']!r}: model file {source!r} is absent", file=sys.stderr)

@@ -33,16 +33,17 @@ FSC_SCHEDULE = FSC.get("schedule") or config["saem"]["schedule"]
 
 
 def _fsc_envs():
-    """Envs whose model is available: built-in names, or files that exist. ``{shared}`` in a
-    source is the reference-data folder (SAEM_REPRO_SHARED_DATA, default ../shared/data)."""
-    from saem_repro.models import ENV_NAMES
+    """Envs whose model is available: built-in names and family specs (model_source), or
+    files that exist. ``{shared}`` in a source is the reference-data folder
+    (SAEM_REPRO_SHARED_DATA, default ../shared/data)."""
+    from saem_repro.workflow_config import model_source
 
     shared = os.environ.get("SAEM_REPRO_SHARED_DATA", os.path.join("..", "shared", "data"))
     out = {}
     for name, spec in FSC.get("envs", {}).items():
-        spec = dict(spec, source=spec["source"].replace("{shared}", shared))
-        if spec["source"] in ENV_NAMES or os.path.isfile(spec["source"]):
-            out[name] = spec
+        source = model_source(spec["source"], f"fsc.envs.{name}.source", shared)
+        if source is not None:
+            out[name] = dict(spec, source=source)
         else:
             print(f"fsc: skipping env {name!r}: model file {spec['source']!r} is absent", file=sys.stderr)
     return out

@@ -210,7 +210,7 @@ properties:
           required: [name, source, nodes, cells]
           properties:
             name: {type: string, pattern: "^[A-Za-z][A-Za-z0-9_]*$"}
-            source: {type: string, description: "built-in name or .pomdp file ({shared}: SAEM_REPRO_SHARED_DATA)"}
+            source: {type: string, description: "built-in name, generated family (rocksample:N,K, gridnav:SIDE) or .pomdp file ({shared}: SAEM_REPRO_SHARED_DATA)"}
             seeds: {type: integer, minimum: 1}
             nodes: {type: array, minItems: 1, items: {type: integer, minimum: 1}}
             cells:
@@ -289,7 +289,7 @@ properties:
           required: [name, source]
           properties:
             name: {type: string, pattern: "^[a-z][a-z0-9]*$"}
-            source: {type: string, description: "built-in name or .pomdp path ({shared}: reference data)"}
+            source: {type: string, description: "built-in name, generated family (rocksample:N,K, gridnav:SIDE) or .pomdp path ({shared}: reference data)"}
       runs:
         type: array
         minItems: 1
