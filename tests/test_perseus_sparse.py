@@ -120,3 +120,28 @@ def test_sparse_arithmetic_agrees_with_the_dense_one(n_obs):
         np.testing.assert_allclose(
             v_sparse[a], model.r[:, a] + model.discount * (block @ v_sparse[a]), atol=1e-10
         )
+
+
+def test_ordered_belief_updates_give_the_returns_of_first_touch_order():
+    """gridnav:60 (3,600 states, no dense views; beliefs from the uniform start cover most
+    of the grid): the simulation with supports kept ascending (the wide update and the
+    sorted narrow one) gives the returns of the first-touch order of small models, to
+    rounding, episode by episode; the same greedy actions, so the same draws."""
+    from saem_repro.models.registry import load_env
+    from saem_repro.planners.perseus.simulate import _simulate_kernel, _simulation_arrays
+    from saem_repro.planners.perseus.sparse import sparse_model
+
+    model = load_env("gridnav:60")
+    assert not model.has_dense_view
+    sm = sparse_model(model)
+    vecs, acts = ps.blind_policy_vectors(model)
+    # vectors that prefer different actions in different places, so the policy switches
+    rng = np.random.default_rng(3)
+    alphas = np.vstack([vecs, vecs + rng.normal(scale=0.05, size=vecs.shape)])
+    acts = np.concatenate([acts, acts[::-1]])
+    key = np.uint64(12345)
+    for with_o0 in (True, False):
+        first_touch = _simulate_kernel(key, 40, 120, with_o0, alphas, acts, _simulation_arrays(sm, False))
+        ordered = _simulate_kernel(key, 40, 120, with_o0, alphas, acts, _simulation_arrays(sm, True))
+        np.testing.assert_allclose(ordered, first_touch, rtol=1e-12, atol=1e-12)
+        assert np.ptp(first_touch) > 0.1  # the episodes differ: the comparison has teeth

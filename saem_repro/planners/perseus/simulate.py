@@ -87,10 +87,15 @@ def _belief_update(b, supp, ns, a, o, S, n_obs, oc_ptr, oc_idx, oc_val, p_ptr, p
     ``(pa, mark, touched, ocol)``. With ``ordered`` the new support is ascending (the
     next step then reads the model's rows in memory order: twice as fast on a wide
     belief of 10^5 states); otherwise it is in the order states were first reached,
-    the arithmetic of small models' regression data."""
+    the arithmetic of small models' regression data; a wide ordered belief (more than
+    ``S / 8`` states) takes :func:`_wide_update`."""
     pa, mark, touched, ocol = ws
-    n_t = _propagate(b, supp, ns, a, S, p_ptr, p_idx, p_val, pa, mark, touched)
     col = a * n_obs + o
+    if ordered and 8 * ns > S:
+        return _wide_update(
+            b, supp, ns, a, S, oc_ptr[col], oc_ptr[col + 1], oc_idx, oc_val, p_ptr, p_idx, p_val, pa
+        )
+    n_t = _propagate(b, supp, ns, a, S, p_ptr, p_idx, p_val, pa, mark, touched)
     for j in range(oc_ptr[col], oc_ptr[col + 1]):
         ocol[oc_idx[j]] = oc_val[j]
     for k in range(ns):
@@ -105,14 +110,6 @@ def _belief_update(b, supp, ns, a, o, S, n_obs, oc_ptr, oc_idx, oc_val, p_ptr, p
         ocol[oc_idx[j]] = 0.0
     _clear(pa, mark, touched, n_t)
     ns = 0
-    if ordered and 8 * n_t > S:  # a wide belief: its support ascending, by one scan
-        for t in range(n_t):
-            b[touched[t]] /= total
-        for s2 in range(S):
-            if b[s2] > 0.0:
-                supp[ns] = s2
-                ns += 1
-        return ns
     if ordered:
         touched[:n_t].sort()
     for t in range(n_t):
@@ -121,6 +118,35 @@ def _belief_update(b, supp, ns, a, o, S, n_obs, oc_ptr, oc_idx, oc_val, p_ptr, p
             b[s2] /= total
             supp[ns] = s2
             ns += 1
+    return ns
+
+
+@njit(cache=True)
+def _wide_update(b, supp, ns, a, S, c_lo, c_hi, oc_idx, oc_val, p_ptr, p_idx, p_val, pa):
+    """:func:`_belief_update` of a wide belief without first-touch bookkeeping:
+    ``pa = b P[a]`` into the zeroed ``pa`` (S,), then ``b'(s') = pa(s') O[a, s', o]``
+    over the column ``oc_idx[c_lo:c_hi]`` (ascending, so the new support is too, and
+    the normaliser is summed in that order); ``pa`` is zeroed again by one pass."""
+    for k in range(ns):
+        s = supp[k]
+        bs = b[s]
+        b[s] = 0.0
+        row = a * S + s
+        for j in range(p_ptr[row], p_ptr[row + 1]):
+            pa[p_idx[j]] += bs * p_val[j]
+    total = 0.0
+    ns = 0
+    for j in range(c_lo, c_hi):
+        s2 = oc_idx[j]
+        v = pa[s2] * oc_val[j]
+        if v > 0.0:
+            b[s2] = v
+            total += v
+            supp[ns] = s2
+            ns += 1
+    pa[:] = 0.0
+    for k in range(ns):
+        b[supp[k]] /= total
     return ns
 
 
@@ -252,6 +278,17 @@ SIM_PIECE_SECONDS = 0.5
 SIM_MIN_EPISODES = 30
 
 
+def _simulation_arrays(sm, ordered: bool) -> tuple:
+    """The ``sim`` tuple of :func:`_simulate_block` for the CSR model ``sm``: the start as
+    a CSR row and densely (zeros where it is not positive, as the row has them), the
+    first-observation CSR, transition rewards, ``S``, ``gamma``, the model's CSR
+    matrices, ``n_obs``, the observation CSC and ``ordered`` (:func:`_belief_update`)."""
+    start_dense = np.where(sm.start > 0.0, sm.start, 0.0)
+    sim = (*_csr(sm.start[None, :]), start_dense, sm.z_ptr, sm.z_idx, sm.z_val, sm.rewards, sm.S, sm.gamma)
+    model = (sm.p_ptr, sm.p_idx, sm.p_val, sm.o_ptr, sm.o_idx, sm.o_val, sm.n_obs)
+    return sim + model + (*_observation_columns(sm), bool(ordered))
+
+
 def _simulate_returns(model, alphas, actions, n_episodes, seed, convention, horizon, deadline):
     """The discounted returns of :func:`simulate_greedy`'s episodes and the horizon.
 
@@ -278,21 +315,7 @@ def _simulate_returns(model, alphas, actions, n_episodes, seed, convention, hori
         raise ArgumentError("actions: expected one action index in range per alpha vector")
     H = default_horizon(model) if horizon is None else check_int("horizon", horizon, low=1)
     key = np.uint64(iteration_key(seed, 0) ^ 0x5045525345555331)  # "PERSEUS1": a stream family of its own
-    # The start as a CSR row and densely (zeros where it is not positive, as the row has
-    # them), the first-observation CSR, then the model (see _simulate_block).
-    start_dense = np.where(sm.start > 0.0, sm.start, 0.0)
-    sim = (*_csr(sm.start[None, :]), start_dense, sm.z_ptr, sm.z_idx, sm.z_val, sm.rewards, sm.S, sm.gamma)
-    sim = sim + (
-        sm.p_ptr,
-        sm.p_idx,
-        sm.p_val,
-        sm.o_ptr,
-        sm.o_idx,
-        sm.o_val,
-        sm.n_obs,
-        *_observation_columns(sm),
-        not sm.has_dense_view,
-    )
+    sim = _simulation_arrays(sm, not sm.has_dense_view)
     if deadline is None:
         return _simulate_kernel(key, int(n_episodes), H, convention == "o0", al, acts, sim), H
     out = np.empty(int(n_episodes))
