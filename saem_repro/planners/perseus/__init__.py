@@ -56,7 +56,9 @@ downwards from ``max r / (1 - gamma)`` (every iterate is an upper bound), and
 
 Large models: every step reads the model's sparse matrices (:mod:`.sparse`), so memory
 is the CSR model (about 24 bytes per transition) plus the dense belief set and vectors,
-``8 S (n_beliefs + n_alpha)`` bytes -- no ``(A, S, S)`` or ``(S, S)`` array. A model small
+``8 S (n_beliefs + n_alpha)`` bytes, and 8 bytes per positive belief entry for the
+supports of a sparse belief set (none when more than a quarter of the entries are
+positive: rows are then read over all states) -- no ``(A, S, S)`` or ``(S, S)`` array. A model small
 enough for dense views (:attr:`~saem_repro.models.tabular.TabularModel.has_dense_view`)
 keeps the dense arithmetic where BLAS or LAPACK round differently (belief updates, blind
 policies, the corner rows of the sawtooth bound), so its results do not depend on how the

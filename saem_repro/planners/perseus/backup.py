@@ -244,6 +244,35 @@ def _argmax_dot(alphaT, n_alpha, b, supp, n_supp, tmp):
     return _argmax_row(tmp, n_alpha)
 
 
+#: Beliefs whose products :func:`_values_full_rows` accumulates per pass over ``alphaT``.
+VALUE_BLOCK = 8
+
+
+@njit(cache=True)
+def _values_full_rows(beliefs, alphaT, n_alpha, vals, arg):
+    """``vals[k], arg[k] = max, argmax_i sum_s beliefs[k, s] alphaT[s, i]`` for beliefs read
+    over all states, :data:`VALUE_BLOCK` beliefs per pass over ``alphaT`` (S, n_alpha): each
+    sum still runs over ``s`` ascending (the numbers of :func:`_argmax_dot` over all
+    states), zero entries skipped (they add ``+-0.0``), and ``alphaT`` is read once per
+    block rather than once per belief (it is ``8 S n_alpha`` bytes)."""
+    n, S = beliefs.shape
+    acc = np.empty((VALUE_BLOCK, n_alpha))
+    for k0 in range(0, n, VALUE_BLOCK):
+        m = min(VALUE_BLOCK, n - k0)
+        acc[:, :] = 0.0
+        for s in range(S):
+            arow = alphaT[s]
+            for q in range(m):
+                w = beliefs[k0 + q, s]
+                if w == 0.0:
+                    continue
+                row = acc[q]
+                for i in range(n_alpha):
+                    row[i] += w * arow[i]
+        for q in range(m):
+            vals[k0 + q], arg[k0 + q] = _argmax_row(acc[q], n_alpha)
+
+
 @njit(cache=True)
 def _values(beliefs, b_lo, b_hi, b_idx, alphas, n_alpha):
     """``max_i b . alpha_i`` and its argmax for every belief, row ``k`` read over the
@@ -252,6 +281,9 @@ def _values(beliefs, b_lo, b_hi, b_idx, alphas, n_alpha):
     vals = np.empty(n)
     arg = np.zeros(n, dtype=np.int64)
     alphaT = np.ascontiguousarray(alphas[:n_alpha].T)
+    if b_idx.size == beliefs.shape[1] and np.all(b_hi - b_lo == b_idx.size):
+        _values_full_rows(beliefs, alphaT, n_alpha, vals, arg)
+        return vals, arg
     tmp = np.empty(n_alpha)
     for k in range(n):
         lo = b_lo[k]
