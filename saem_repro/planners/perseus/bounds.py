@@ -348,8 +348,9 @@ def _sawtooth_run(sm: SparseModel, points, Q, max_sweeps: int, deadline=None, to
     return values, corner
 
 
-#: First piece of a sweep under a deadline (points); pieces double while they take less
-#: than :data:`SWEEP_PIECE_SECONDS`, so the deadline is checked about that often.
+#: First piece of a sweep under a deadline (corners; the points' first piece is one
+#: point); pieces double while they take less than half :data:`SWEEP_PIECE_SECONDS`, so
+#: the deadline is checked about that often.
 SWEEP_PIECE = 64
 SWEEP_PIECE_SECONDS = 0.5
 
@@ -362,14 +363,20 @@ def _sweep(points, ptr, idx, values, corner, Q, ka, deadline) -> bool:
     if deadline is None:
         _sawtooth_sweeps(points, ptr, idx, values, corner, Q, 1, 0.0, ka, 0, n)
         return True
+    S = corner.size
+    # corners cost one row of P each, a point its support times every point's: the
+    # points' pieces start again from one point, so a wide point set cannot overrun
+    # the deadline by a piece sized on the corners
     lo, size = 0, SWEEP_PIECE
     while lo < n:
         if time.perf_counter() >= deadline:
             return False
-        hi = min(n, lo + size)
+        hi = min(S if lo < S else n, lo + size)
         ts = time.perf_counter()
         _sawtooth_sweeps(points, ptr, idx, values, corner, Q, 1, 0.0, ka, lo, hi)
-        if time.perf_counter() - ts < SWEEP_PIECE_SECONDS / 2:
+        if hi == S:
+            size = 1
+        elif time.perf_counter() - ts < SWEEP_PIECE_SECONDS / 2:
             size *= 2
         lo = hi
     return True
