@@ -22,6 +22,7 @@ __all__ = [
     "resolve_profile",
     "output_dirs",
     "env_file",
+    "env_source",
     "model_source",
     "env_discount",
     "resolve_delta",
@@ -158,12 +159,41 @@ def output_dirs(profile: str) -> tuple[str, str, str]:
 
 def env_file(env: str, spec: dict) -> str | None:
     """The ``.pomdp`` file a run of ``env`` reads: ``spec['file']``, the generated
-    ``data/<env>.pomdp`` of a built-in POMDP, or None (the chain is built in code)."""
+    ``data/<env>.pomdp`` of a built-in POMDP, or None (the chain, and a ``source`` entry
+    such as ``rocksample:7,8``, are built in code)."""
     if "file" in spec:
         return str(spec["file"])
+    if "source" in spec:
+        return None
     if env in GENERATED_MODELS:
         return f"data/{env}.pomdp"
     return None
+
+
+def env_source(env: str, spec: dict) -> str:
+    """What a run of ``envs.<env>`` passes as ``--env``: its ``source`` (a built-in name
+    or a generated family's spec), its ``.pomdp`` file (:func:`env_file`), or ``env``."""
+    return str(spec["source"]) if "source" in spec else env_file(env, spec) or env
+
+
+def _source_experiment(env: str, spec: dict) -> str:
+    """``envs.<env>.source`` checked: a built-in name or a valid family spec."""
+    from saem_repro.errors import ArgumentError
+    from saem_repro.models.registry import find_experiment
+
+    key = f"config key 'envs.{env}.source'"
+    if "file" in spec:
+        raise ConfigError(f"{key}: give 'file' or 'source', not both")
+    try:
+        found = find_experiment(spec["source"])
+    except ArgumentError as exc:
+        raise ConfigError(f"{key}: {exc}") from None
+    if found is None:
+        raise ConfigError(
+            f"{key}: {spec['source']!r} is neither a built-in name ({', '.join(ENV_NAMES)}) "
+            "nor a generated family (rocksample:N,K, gridnav:SIDE); a .pomdp file goes under 'file'"
+        )
+    return str(spec["source"])
 
 
 def model_source(source: str, key: str, shared: str) -> str | None:
@@ -189,7 +219,10 @@ def model_source(source: str, key: str, shared: str) -> str | None:
 
 
 def env_discount(env: str, spec: dict) -> float:
-    """``gamma`` of ``env``: the registry's (built-ins), or read from an existing ``file``."""
+    """``gamma`` of ``env``: the registry's (built-ins and ``source`` entries), or read
+    from an existing ``file``."""
+    if "source" in spec:
+        return discount(_source_experiment(env, spec))
     path = spec.get("file")
     if path is None or (env in ENV_NAMES and path == f"data/{env}.pomdp"):
         if env not in ENV_NAMES:
@@ -213,10 +246,11 @@ def resolve_delta(env: str, delta: Any, spec: dict | None = None) -> float:
     """``delta`` of the runs of ``envs.<env>`` as a number, by the registry's one rule
     (:func:`saem_repro.models.registry.resolve_delta`, as on the command line): ``'gamma'``
     is the ``delta = gamma`` limit; None (not set) is the experiment's own ``delta`` for a
-    built-in read by name, :func:`~saem_repro.models.registry.default_delta` of the
-    discount for an env with a ``file`` entry."""
+    built-in read by name (or named by ``source``),
+    :func:`~saem_repro.models.registry.default_delta` of the discount for an env with a
+    ``file`` entry."""
     spec = spec or {}
-    by_name = env if "file" not in spec else None
+    by_name = None if "file" in spec else str(spec.get("source", env))
     return registry_resolve_delta(by_name, delta, gamma=env_discount(env, spec))
 
 

@@ -239,3 +239,53 @@ def test_model_source_takes_built_in_names_family_specs_and_existing_files(tmp_p
     for bad, why in bad_specs + (("rocksample", "expected rocksample:N,K"),):
         with pytest.raises(ConfigError, match=rf"^config key 'fsc.envs.g.source': env '{bad}': {why}"):
             model_source(bad, "fsc.envs.g.source", shared)
+
+
+def test_envs_source_runs_a_generated_family_under_any_name():
+    """envs.<name>.source: a family spec (or built-in name) passed to the runs as --env,
+    no model file, the family's gamma and delta; bad or file-like sources and a source
+    beside a file are refused naming the key."""
+    from saem_repro.workflow_config import check_schema, env_source
+
+    config = _default()
+    config["envs"]["rock"] = {"source": "rocksample:4,4", "iterations": 5, "ms": [10]}
+    check_schema(config, SCHEMA)
+    check_config(config)
+    spec = config["envs"]["rock"]
+    assert env_source("rock", spec) == "rocksample:4,4" and env_file("rock", spec) is None
+    assert env_discount("rock", spec) == 0.95 and resolve_delta("rock", None, spec) == 0.99
+    assert env_source("hallway", config["envs"]["hallway"]) == "data/hallway.pomdp"
+    assert env_source("chain", config["envs"]["chain"]) == "chain"
+    spec["delta"] = 0.9
+    with pytest.raises(ConfigError, match=r"^config key 'envs.rock.delta': 0.9 must satisfy gamma = 0.95"):
+        check_config(config)
+    del spec["delta"]
+    for source, why in (
+        ("gridnav:1", "env 'gridnav:1': SIDE must be in"),
+        ("gridnav", "env 'gridnav': expected gridnav:SIDE"),
+        ("data/x.pomdp", "'data/x.pomdp' is neither a built-in name .* a .pomdp file goes under 'file'"),
+    ):
+        spec["source"] = source
+        with pytest.raises(ConfigError, match=rf"^config key 'envs.rock.source': {why}"):
+            check_config(config)
+    spec.update(source="tiger", file="data/tiger.pomdp")
+    with pytest.raises(
+        ConfigError, match=r"^config key 'envs.rock.source': give 'file' or 'source', not both"
+    ):
+        check_config(config)
+
+
+def test_dry_run_runs_a_source_env_with_its_spec(tmp_path):
+    """A configuration with envs.rock.source = rocksample:4,4: the run jobs get the spec as
+    --env (no model file to make) and the env's own label."""
+    from workflow_helpers import copy_workflow, snakemake
+
+    workdir = copy_workflow(tmp_path)
+    config = _default()
+    config["envs"]["rock"] = {"source": "rocksample:4,4", "iterations": 3, "ms": [10]}
+    config["profile"] = "rock"
+    (workdir / "rock.yaml").write_text(yaml.safe_dump(config))
+    target = f"results/rock/runs/rock/m10/seed{config['seeds'][0]}.parquet"
+    proc = snakemake(workdir, target, "-n", "-p", "--cores", "1", "--configfile", "rock.yaml", timeout=180)
+    out = proc.stdout + proc.stderr
+    assert "--env rocksample:4,4 --label rock --m 10" in out, out[-3000:]

@@ -3,6 +3,7 @@ import json
 import os
 
 from saem_repro.workflow_config import env_file, resolve_delta, rule_resources, seed_batches
+from saem_repro.workflow_config import env_source as config_env_source
 
 ENVS = config["envs"]
 SEEDS = config["seeds"]
@@ -30,8 +31,9 @@ def env_delta(env):
 
 
 def env_source(env):
-    """What the run script receives as --env: the .pomdp file, or the built-in name."""
-    return env_file(env, ENVS[env]) or env
+    """What the run script receives as --env: the source (a built-in name or family spec),
+    the .pomdp file, or the built-in name."""
+    return config_env_source(env, ENVS[env])
 
 
 def model_files():

@@ -39,8 +39,13 @@ properties:
         file:
           type: string
           description: >
-            A Cassandra .pomdp file to run (any env name); without it the name must be a
-            built-in (chain, hallway, tiger).
+            A Cassandra .pomdp file to run (any env name); without it (or source) the name
+            must be a built-in (chain, hallway, tiger).
+        source:
+          type: string
+          description: >
+            A built-in name or a generated family (rocksample:N,K, gridnav:SIDE) to run
+            under this env name, built in code (any env name; not with file).
         delta:
           description: >
             Length prior a(T) parameter, gamma < delta < 1; the string 'gamma' selects the
