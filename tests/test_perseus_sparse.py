@@ -145,3 +145,18 @@ def test_ordered_belief_updates_give_the_returns_of_first_touch_order():
         ordered = _simulate_kernel(key, 40, 120, with_o0, alphas, acts, _simulation_arrays(sm, True))
         np.testing.assert_allclose(ordered, first_touch, rtol=1e-12, atol=1e-12)
         assert np.ptp(first_touch) > 0.1  # the episodes differ: the comparison has teeth
+
+
+def test_the_sparse_belief_update_normalises_as_numpy_sums():
+    """The sparse collection's normaliser is NumPy's pairwise sum bit for bit (so a large
+    model's belief set is the one the NumPy formulation gives), at sizes around its
+    block boundaries and at 10^5 and 10^6 entries."""
+    from saem_repro.planners.perseus.beliefs import _pairwise_sum
+
+    rng = np.random.default_rng(1)
+    plain_differs = 0
+    for n in (1, 7, 8, 9, 127, 128, 129, 136, 257, 8193, 12_545, 100_489, 10**6):
+        x = rng.random(n) * (rng.random(n) < 0.3) * 10.0 ** rng.integers(-8, 3, size=n)
+        assert _pairwise_sum(x, n) == np.sum(x), n
+        plain_differs += float(np.cumsum(x)[-1]) != np.sum(x)
+    assert plain_differs >= 3  # a left-to-right sum would not do

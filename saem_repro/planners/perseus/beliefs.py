@@ -11,9 +11,9 @@ from numba import njit
 from saem_repro.errors import check_int
 from saem_repro.models.sparse import entry_keys
 from saem_repro.models.tabular import TabularModel
-from saem_repro.planners.perseus.backup import _support
+from saem_repro.planners.perseus.backup import _clear, _propagate, _support
 from saem_repro.planners.perseus.bounds import fast_informed_bound
-from saem_repro.planners.perseus.simulate import _belief_update, _observation_columns
+from saem_repro.planners.perseus.simulate import _observation_columns
 from saem_repro.planners.perseus.sparse import sparse_model
 
 
@@ -89,8 +89,9 @@ class _DenseSteps:
 
 
 class _SparseSteps:
-    """Belief-set simulation on the CSR matrices, in Numba kernels: each step costs the
-    transitions out of the belief's support and ``O(S)`` scans of the dense belief row."""
+    """Belief-set simulation on the CSR matrices (the belief update in a Numba kernel):
+    each step costs the transitions out of the belief's support and ``O(S)`` passes over
+    the dense belief row."""
 
     def __init__(self, model: TabularModel):
         self.S = S = model.n_states
@@ -129,38 +130,106 @@ class _SparseSteps:
         return b / b.sum()
 
     def greedy(self, b: np.ndarray, Q: np.ndarray) -> int:
-        ns = _support(b, self.supp)
-        return int(_greedy_action(b, self.supp, ns, Q))
+        supp = np.flatnonzero(b)
+        return int(np.argmax(b[supp] @ Q[supp]))
 
     def step(self, rng, b: np.ndarray, s: int, a: int) -> tuple[np.ndarray, int]:
         """As :meth:`_DenseSteps.step` (the same draws), the update ``b`` in place from the
-        rows ``a*S + supp(b)`` of ``P`` and the column ``o`` of ``O[a]``
-        (:func:`~.simulate._belief_update`)."""
+        rows ``a*S + supp(b)`` of ``P`` and the column ``o`` of ``O[a]`` (:func:`_sparse_tau`)."""
         S = self.S
         s = self._row_draw(rng, self.P, a * S + s)
         o = s if self.obs is None else self._row_draw(rng, self.obs, a * S + s)
         ns = _support(b, self.supp)
         sm = self.sm
-        _belief_update(
-            b, self.supp, ns, a, o, S, sm.n_obs, *self.columns, sm.p_ptr, sm.p_idx, sm.p_val, self.ws, True
+        _sparse_tau(
+            b, self.supp, ns, a, a * sm.n_obs + o, S, *self.columns, sm.p_ptr, sm.p_idx, sm.p_val, self.ws
         )
         return b, s
 
 
 @njit(cache=True)
-def _greedy_action(b, supp, ns, Q):
-    """``argmax_a sum_s b(s) Q[s, a]`` over the support ``supp[:ns]`` (first on ties)."""
-    best = -np.inf
-    arg = 0
-    for a in range(Q.shape[1]):
-        acc = 0.0
-        for k in range(ns):
-            s = supp[k]
-            acc += b[s] * Q[s, a]
-        if acc > best:
-            best = acc
-            arg = a
-    return arg
+def _pairwise_leaf(a, lo, n):
+    """NumPy's pairwise-sum leaf of ``a[lo:lo + n]`` (``n <= 128``): eight accumulators."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        k = lo + i
+        r0, r1, r2, r3 = r0 + a[k], r1 + a[k + 1], r2 + a[k + 2], r3 + a[k + 3]
+        r4, r5, r6, r7 = r4 + a[k + 4], r5 + a[k + 5], r6 + a[k + 6], r7 + a[k + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _pairwise_sum(a, n):
+    """``a[:n].sum()`` as NumPy sums a contiguous float64 array (halves cut to multiples of
+    8 down to leaves of at most 128, :func:`_pairwise_leaf`), so the normaliser matches
+    ``np.sum`` bit for bit; the recursion unrolled on an explicit stack."""
+    if n <= 128:
+        return _pairwise_leaf(a, 0, n)
+    st_lo = np.zeros(64, dtype=np.int64)
+    st_n = np.zeros(64, dtype=np.int64)
+    st_state = np.zeros(64, dtype=np.int64)
+    st_left = np.zeros(64)
+    st_n[0] = n
+    sp = 1
+    ret = 0.0
+    while sp > 0:
+        t = sp - 1
+        m = st_n[t]
+        if m <= 128:
+            ret = _pairwise_leaf(a, st_lo[t], m)
+            sp -= 1
+            continue
+        half = m // 2
+        half -= half % 8
+        if st_state[t] == 0:  # the left half first
+            st_state[t] = 1
+            st_lo[sp], st_n[sp], st_state[sp] = st_lo[t], half, 0
+            sp += 1
+        elif st_state[t] == 1:  # then the right half
+            st_left[t] = ret
+            st_state[t] = 2
+            st_lo[sp], st_n[sp], st_state[sp] = st_lo[t] + half, m - half, 0
+            sp += 1
+        else:
+            ret = st_left[t] + ret
+            sp -= 1
+    return ret
+
+
+@njit(cache=True)
+def _sparse_tau(b, supp, ns, a, col, S, oc_ptr, oc_idx, oc_val, p_ptr, p_idx, p_val, ws):
+    """``b <- tau(b, a, o)`` in place (``col = a * n_obs + o``), the numbers of the dense
+    formulation ``(b @ P[a]) * O[a, :, o]`` normalised by its ``np.sum``: ``pa`` summed
+    over the support ``supp[:ns]`` (ascending) in the order of SciPy's product, the
+    normaliser by :func:`_pairwise_sum` over the dense row. ``ws`` is
+    ``(pa, mark, touched, ocol)``."""
+    pa, mark, touched, ocol = ws
+    n_t = _propagate(b, supp, ns, a, S, p_ptr, p_idx, p_val, pa, mark, touched)
+    for j in range(oc_ptr[col], oc_ptr[col + 1]):
+        ocol[oc_idx[j]] = oc_val[j]
+    for k in range(ns):
+        b[supp[k]] = 0.0
+    for t in range(n_t):
+        s2 = touched[t]
+        b[s2] = pa[s2] * ocol[s2]
+    for j in range(oc_ptr[col], oc_ptr[col + 1]):
+        ocol[oc_idx[j]] = 0.0
+    _clear(pa, mark, touched, n_t)
+    total = _pairwise_sum(b, S)
+    for t in range(n_t):
+        b[touched[t]] /= total
 
 
 def collect_beliefs(
