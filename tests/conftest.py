@@ -51,7 +51,7 @@ def pytest_collection_modifyitems(config, items):
 
 #: Kernel families compiled side by side before a whole-suite run (``saem-repro warm-jit
 #: --kinds``): two processes of about equal compile time on a cold cache.
-WARM_UP_GROUPS = ("saem,perseus", "fsc,baselines")
+WARM_UP_GROUPS = ("saem,baselines", "fsc,perseus")
 
 
 @pytest.hookimpl(tryfirst=True)
